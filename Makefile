@@ -1,0 +1,16 @@
+# The two commands of the README. Both set everything up first (scripts/setup.sh).
+.PHONY: setup demo test lint
+
+setup:
+	./scripts/setup.sh
+
+# Main job: the quick reproduction of the paper (issue #7), printing Table I at the end.
+demo: setup
+	MUJOCO_GL=egl .venv/bin/lerobot-chopsticks reproduce --quick --out outputs/quick
+
+lint: setup
+	.venv/bin/ruff check .
+	.venv/bin/ruff format --check .
+
+test: lint
+	MUJOCO_GL=egl .venv/bin/python -m pytest -q

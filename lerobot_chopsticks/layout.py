@@ -1,0 +1,60 @@
+"""The 11-D state and 8-D action layout of the paper (Appendix A), in one place.
+
+State  = [tip x, y, z (m), qw, qx, qy, qz, opening (rad), object x, y, z (m)]
+Action = [tip x, y, z (m), qw, qx, qy, qz, opening (rad)]  (target end-effector pose)
+
+Positions are the bottom (fixed) chopstick's tip and the object's centre in the robot
+base frame; the quaternion is the orientation of the chopsticks frame (x along the bottom
+stick towards its tip, z normal to the plane in which the sticks open), canonicalised to
+qw >= 0; the opening is the hinge angle between the sticks (0 = tips together).
+Every module that needs these indices or names imports them from here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+POSE_NAMES: tuple[str, ...] = (
+    "tip.x",
+    "tip.y",
+    "tip.z",
+    "quat.w",
+    "quat.x",
+    "quat.y",
+    "quat.z",
+    "opening",
+)
+OBJECT_NAMES: tuple[str, ...] = ("object.x", "object.y", "object.z")
+STATE_NAMES: tuple[str, ...] = POSE_NAMES + OBJECT_NAMES
+ACTION_NAMES: tuple[str, ...] = POSE_NAMES
+
+STATE_DIM = len(STATE_NAMES)  # 11
+ACTION_DIM = len(ACTION_NAMES)  # 8
+
+# Slices, valid for both the state and the action (the action is the state's pose part).
+POS = slice(0, 3)
+QUAT = slice(3, 7)
+OPENING = 7
+POSE = slice(0, 8)
+OBJECT = slice(8, 11)
+
+# Units of each dimension, for dataset cards and docs.
+UNITS: dict[str, str] = {
+    **{n: "m" for n in ("tip.x", "tip.y", "tip.z", *OBJECT_NAMES)},
+    **{n: "1 (unit quaternion)" for n in ("quat.w", "quat.x", "quat.y", "quat.z")},
+    "opening": "rad",
+}
+
+
+def canonicalize_quat(q: np.ndarray) -> np.ndarray:
+    """Return unit quaternion(s) (w, x, y, z) with w >= 0: q and -q are the same rotation."""
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+def make_state(pose: np.ndarray, object_pos: np.ndarray) -> np.ndarray:
+    """Concatenate an 8-D pose and an object position into the 11-D state, canonicalising the quaternion."""
+    state = np.concatenate([np.asarray(pose, dtype=np.float64), np.asarray(object_pos, dtype=np.float64)])
+    state[QUAT] = canonicalize_quat(state[QUAT])
+    return state

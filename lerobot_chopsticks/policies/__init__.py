@@ -1,0 +1,1 @@
+"""Policy types; importing a ``configuration_*`` module registers its PreTrainedConfig."""
