@@ -1,0 +1,34 @@
+<!--
+  The workstation: table, a 20 cm square plate in front of the robot, lights and cameras.
+  The object (cube or ball) is added by lerobot_chopsticks.sim.scene, per task.
+
+  Contact settings, and why (see docs/SIM.md): thin sticks must squeeze a 14 mm ball of a
+  few grams without it slipping out. Elliptic friction cones with impratio 10 make friction
+  hard (little creep at a tangential load), which default pyramidal cones with impratio 1
+  do not; condim 4 adds torsional friction so the ball cannot spin out between two contact
+  points; stiff but damped contacts (solref 4 ms, solimp 0.95-0.99) keep penetration
+  sub-millimetre at a 2 ms step. implicitfast integrates the joint PD damping stably.
+-->
+<mujoco model="chopsticks_scene">
+  <include file="chopsticks_robot.xml"/>
+  <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
+  <visual>
+    <global offwidth="640" offheight="480"/>
+    <quality shadowsize="2048"/>
+  </visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.55 0.55 0.52" rgb2="0.5 0.5 0.47" width="256" height="256"/>
+    <material name="table" texture="grid" texrepeat="8 8" reflectance="0.05"/>
+    <material name="plate" rgba="0.93 0.93 0.9 1"/>
+  </asset>
+  <worldbody>
+    <light name="key" pos="0.3 -0.6 1.2" dir="0.1 0.5 -1" diffuse="0.8 0.8 0.8" castshadow="true"/>
+    <light name="fill" pos="0.6 0.6 1.0" dir="-0.1 -0.5 -1" diffuse="0.4 0.4 0.4" castshadow="false"/>
+    <geom name="table" type="plane" size="1 1 0.01" material="table" contype="1" conaffinity="3"/>
+    <!-- Plate top at z = 0.005. -->
+    <geom name="plate" type="box" pos="0.50 0 0.0025" size="0.1 0.1 0.0025" material="plate"
+          contype="1" conaffinity="3" friction="0.6 0.02 0.0005" condim="4"/>
+    <camera name="front" pos="0.95 -0.45 0.45" xyaxes="0.43 0.9 0 -0.38 0.18 0.91" fovy="40"/>
+    <camera name="top" pos="0.50 0 0.75" xyaxes="0 -1 0 1 0 0" fovy="35"/>
+  </worldbody>
+</mujoco>

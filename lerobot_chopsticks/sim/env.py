@@ -1,0 +1,256 @@
+"""Gymnasium env of the chopstick robot picking up a cube or a ball from a plate (paper Sec. III).
+
+Control (paper Appendix A): an 8-D target end-effector pose at 100 Hz goes through
+damped-least-squares IK (Pinocchio, warm-started at the measured joints) to joint targets,
+tracked by the joint PD loop at 500 Hz (2 ms physics step, 5 substeps per action).
+The observation is the 11-D state of :mod:`lerobot_chopsticks.layout`, computed with the
+(possibly erroneous, see :mod:`~lerobot_chopsticks.sim.kinematics`) model from the measured
+joints, plus the tracked object position.
+
+Success (paper Sec. III-B): the object touches both sticks, its centre is at least
+``LIFT_HEIGHT`` above its resting height, and both hold for ``HOLD_TIME`` without a break.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from lerobot_chopsticks import layout
+from lerobot_chopsticks.sim.kinematics import Kinematics
+from lerobot_chopsticks.sim.scene import (
+    ARM_JOINTS,
+    BOTTOM_STICK_GEOMS,
+    OPENING_JOINT,
+    TOP_STICK_GEOMS,
+    build_model,
+    object_spec,
+    plate_from_model,
+)
+
+FPS = 100
+SUBSTEPS = 5  # 2 ms physics steps per action
+LIFT_HEIGHT = 0.03  # m above the resting height
+HOLD_TIME = 1.0  # s
+PLACEMENT_MARGIN = 0.02  # m between a random placement and the plate's edge
+HOME_POSE = np.array([0.42, 0.0, 0.12])  # tip position at home (m)
+HOME_PITCH, HOME_ROLL = 0.7, 0.3  # rad: sticks pointing down-forward, opening plane tilted
+HOME_OPENING = 0.12  # rad
+HOME_JITTER = 0.02  # rad, std of the seeded perturbation of the home joints
+OPENING_RANGE = (0.0, 0.4)  # rad
+# Targets outside this box (tip position, m) are clamped into it.
+WORKSPACE_LOW = np.array([0.25, -0.25, 0.0])
+WORKSPACE_HIGH = np.array([0.70, 0.25, 0.35])
+
+
+def orientation_quat(yaw: float, pitch: float, roll: float) -> np.ndarray:
+    """Quaternion (w, x, y, z) of R = Rz(yaw) Ry(pitch) Rx(roll): the sticks' heading, downward pitch, roll."""
+    quat = np.empty(4)
+    mujoco.mju_euler2Quat(quat, np.array([yaw, pitch, roll]), "zyx")
+    return quat
+
+
+class ChopsticksEnv(gym.Env):
+    """Pick up ``task`` ("cube", "ball20", "ball14") and hold it in the air for 1 s."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
+
+    def __init__(
+        self,
+        task: str = "cube",
+        placement: str = "random",
+        model_error: float = 1.0,
+        model_error_seed: int = 0,
+        actuation_noise: float = 2e-4,
+        max_episode_steps: int = 1500,
+        obs_type: str = "state",
+        render_mode: str | None = None,
+        camera: str = "front",
+        width: int = 320,
+        height: int = 240,
+    ):
+        if placement not in ("random", "grid"):
+            raise ValueError(f"placement must be 'random' or 'grid', got {placement!r}")
+        if obs_type not in ("state", "pixels_state"):
+            raise ValueError(f"obs_type must be 'state' or 'pixels_state', got {obs_type!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if actuation_noise < 0:
+            raise ValueError(f"actuation_noise must be >= 0, got {actuation_noise}")
+        self.task = task
+        self.object = object_spec(task)
+        self.placement = placement
+        self.model_error_seed = model_error_seed
+        self.actuation_noise = actuation_noise
+        self.max_episode_steps = max_episode_steps
+        self.obs_type = obs_type
+        self.render_mode = render_mode
+        self.camera, self.width, self.height = camera, width, height
+
+        self.model = build_model(task)
+        self.data = mujoco.MjData(self.model)
+        self.plate = plate_from_model(self.model)
+        self.kinematics = Kinematics(model_error, model_error_seed)
+        nominal = Kinematics()
+        home_quat = orientation_quat(0.0, HOME_PITCH, HOME_ROLL)
+        self._home_q, _ = nominal.solve_ik(HOME_POSE, home_quat, np.array([0.0, -1.4, 2.2, 0.0, 0.0, HOME_ROLL]))
+
+        name2id = mujoco.mj_name2id
+        self._arm_qpos = np.array([self.model.jnt_qposadr[name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in ARM_JOINTS])
+        self._open_qpos = self.model.jnt_qposadr[name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, OPENING_JOINT)]
+        self._obj_qpos = self.model.jnt_qposadr[name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, "object_free")]
+        self._obj_geom = name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "object")
+        self._bottom_geoms = [name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in BOTTOM_STICK_GEOMS]
+        self._top_geoms = [name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in TOP_STICK_GEOMS]
+        self._rest_z = self.plate.top + self.object.half_size
+        self._hold_steps = round(HOLD_TIME * FPS)
+        self._renderer: mujoco.Renderer | None = None
+
+        self.action_space = gym.spaces.Box(
+            low=np.array([*WORKSPACE_LOW, -1, -1, -1, -1, OPENING_RANGE[0]], dtype=np.float32),
+            high=np.array([*WORKSPACE_HIGH, 1, 1, 1, 1, OPENING_RANGE[1]], dtype=np.float32),
+            dtype=np.float32,
+        )
+        spaces: dict[str, gym.Space] = {
+            "agent_pos": gym.spaces.Box(-np.inf, np.inf, shape=(layout.STATE_DIM,), dtype=np.float64)
+        }
+        if obs_type == "pixels_state":
+            spaces["pixels"] = gym.spaces.Box(0, 255, shape=(height, width, 3), dtype=np.uint8)
+        self.observation_space = gym.spaces.Dict(spaces)
+        self._steps = 0
+        self._held = 0
+        self._seed: int | None = None
+        self._episode_rng = np.random.default_rng()
+
+    # ----------------------------------------------------------------------------- state
+    @property
+    def arm_q(self) -> np.ndarray:
+        """Measured arm joint angles (the encoders are exact; the model is not)."""
+        return self.data.qpos[self._arm_qpos]
+
+    @property
+    def object_pos(self) -> np.ndarray:
+        return self.data.qpos[self._obj_qpos : self._obj_qpos + 3].copy()
+
+    @property
+    def state(self) -> np.ndarray:
+        """The 11-D state: tip pose by the believed model, the opening, the tracked object."""
+        pose = np.empty(8)
+        pose[:7] = self.kinematics.tip_pose(self.arm_q)
+        pose[layout.OPENING] = self.data.qpos[self._open_qpos]
+        return layout.make_state(pose, self.object_pos)
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        obs = {"agent_pos": self.state}
+        if self.obs_type == "pixels_state":
+            obs["pixels"] = self.render()
+        return obs
+
+    def _info(self, **extra: Any) -> dict[str, Any]:
+        return {
+            "is_success": self._held >= self._hold_steps,
+            "object_xy": self._object_xy.copy(),
+            "seed": self._seed,
+            "model_error_seed": self.model_error_seed,
+            "held_time": self._held / FPS,
+            **extra,
+        }
+
+    # ----------------------------------------------------------------------------- reset
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        # A seeded reset is reproducible by itself: it does not depend on earlier episodes.
+        self._seed = int(seed) if seed is not None else int(self.np_random.integers(2**31))
+        rng = np.random.default_rng(self._seed)
+        options = options or {}
+        if "object_xy" in options:
+            xy = np.asarray(options["object_xy"], dtype=np.float64).reshape(2)
+        elif self.placement == "grid":
+            xy = self.plate.grid_xy(self._seed)
+        else:
+            xy = self.plate.random_xy(rng, PLACEMENT_MARGIN)
+        self._object_xy = xy
+
+        mujoco.mj_resetData(self.model, self.data)
+        q = np.clip(self._home_q + rng.normal(0.0, HOME_JITTER, 6), self.kinematics.lower, self.kinematics.upper)
+        self.data.qpos[self._arm_qpos] = q
+        self.data.qpos[self._open_qpos] = HOME_OPENING
+        self.data.qpos[self._obj_qpos : self._obj_qpos + 3] = [xy[0], xy[1], self._rest_z]
+        self.data.ctrl[:6] = q
+        self.data.ctrl[6] = HOME_OPENING
+        mujoco.mj_forward(self.model, self.data)
+        self._episode_rng = rng
+        self._steps = 0
+        self._held = 0
+        return self._observation(), self._info()
+
+    # ----------------------------------------------------------------------------- step
+    def _check_action(self, action: np.ndarray) -> np.ndarray:
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (layout.ACTION_DIM,):
+            raise ValueError(f"action must have shape ({layout.ACTION_DIM},) {layout.ACTION_NAMES}, got {action.shape}")
+        bad = [name for name, ok in zip(layout.ACTION_NAMES, np.isfinite(action), strict=True) if not ok]
+        if bad:
+            raise ValueError(f"action has non-finite values in {bad}: {action.tolist()}")
+        if np.linalg.norm(action[layout.QUAT]) < 1e-6:
+            raise ValueError(f"action quaternion {action[layout.QUAT].tolist()} has zero norm")
+        return action
+
+    def step(self, action):
+        action = self._check_action(action)
+        position = np.clip(action[layout.POS], WORKSPACE_LOW, WORKSPACE_HIGH)
+        opening = float(np.clip(action[layout.OPENING], *OPENING_RANGE))
+        clamped = bool(np.any(position != action[layout.POS]) or opening != action[layout.OPENING])
+        q_target, ik_residual = self.kinematics.solve_ik(position, action[layout.QUAT], self.arm_q)
+        if self.actuation_noise > 0:
+            q_target = q_target + self._episode_rng.normal(0.0, self.actuation_noise, 6)
+        self.data.ctrl[:6] = q_target
+        self.data.ctrl[6] = opening
+
+        bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        for _ in range(SUBSTEPS):
+            mujoco.mj_step(self.model, self.data)
+        physics_error = bool(
+            self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > bad_qacc
+            or not np.all(np.isfinite(self.data.qpos))
+            or not np.all(np.isfinite(self.data.qvel))
+        )
+        self._steps += 1
+        if physics_error:
+            # The state is meaningless now: report a failed, terminated episode; reset() recovers.
+            mujoco.mj_resetData(self.model, self.data)
+            mujoco.mj_forward(self.model, self.data)
+            self._held = 0
+        elif self._object_held():
+            self._held += 1
+        else:
+            self._held = 0
+        success = self._held >= self._hold_steps
+        terminated = success or physics_error
+        truncated = not terminated and self._steps >= self.max_episode_steps
+        info = self._info(clamped=clamped, ik_residual=ik_residual, physics_error=physics_error)
+        return self._observation(), float(success), terminated, truncated, info
+
+    def _object_held(self) -> bool:
+        """Touching both sticks and lifted: what "held in the air" means for success."""
+        if self.object_pos[2] - self._rest_z < LIFT_HEIGHT:
+            return False
+        ncon = self.data.ncon
+        g1, g2 = self.data.contact.geom1[:ncon], self.data.contact.geom2[:ncon]
+        other = np.concatenate([g2[g1 == self._obj_geom], g1[g2 == self._obj_geom]])
+        return bool(np.isin(other, self._bottom_geoms).any() and np.isin(other, self._top_geoms).any())
+
+    # ----------------------------------------------------------------------------- render
+    def render(self) -> np.ndarray:
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+        self._renderer.update_scene(self.data, camera=self.camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

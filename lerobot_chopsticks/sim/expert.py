@@ -1,0 +1,141 @@
+"""Scripted expert: a state-feedback grasping controller standing in for the paper's human expert.
+
+``act(state)`` maps the 11-D state alone to the next 8-D target pose, so it can label any
+state (DAgger-style), not just replay a plan. The phase is recomputed from the state at every
+step, from the object's position in the chopsticks frame and the opening:
+
+- approach: move above the grasp pose with the sticks open;
+- descend:  lower the tips beside the object (after an optional human-like pause);
+- close:    squeeze the object against the bottom stick;
+- lift:     raise it while squeezing; the env declares success after 1 s in the air.
+
+A dropped object sends the expert back to approach. Seeded style parameters (speed, heading,
+pitch and roll of the sticks, approach height, pauses) vary demonstrations as human ones vary.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from lerobot_chopsticks import layout
+from lerobot_chopsticks.sim.env import LIFT_HEIGHT, OPENING_RANGE, orientation_quat
+from lerobot_chopsticks.sim.scene import STICK_RADIUS, object_spec
+
+STICK_LENGTH = 0.2175  # m, hinge to tip, for the opening-to-aperture conversion
+LOOKAHEAD = 0.05  # s: how far ahead of the measured pose the target is put
+SQUEEZE = 0.06  # rad: closing target below the contact angle, which sets the grip force
+
+
+@dataclass(frozen=True)
+class Style:
+    """How one demonstration is carried out; drawn per episode from the seed."""
+
+    speed: float = 0.08  # m/s
+    yaw_offset: float = 0.0  # rad, heading of the sticks relative to the direction base -> object
+    pitch: float = 0.75  # rad, downward tilt of the sticks
+    roll: float = 0.25  # rad, tilt of the opening plane
+    approach_height: float = 0.04  # m above the grasp pose
+    pause_steps: int = 0  # steps of stillness above the object before descending
+
+    @classmethod
+    def sample(cls, rng: np.random.Generator) -> Style:
+        return cls(
+            speed=rng.uniform(0.06, 0.11),
+            yaw_offset=rng.uniform(-0.25, 0.25),
+            pitch=rng.uniform(0.65, 0.85),
+            roll=rng.uniform(0.15, 0.35),
+            approach_height=rng.uniform(0.03, 0.05),
+            pause_steps=int(rng.integers(0, 40)) if rng.random() < 0.5 else 0,
+        )
+
+
+def _distance_to_segment(point: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
+    along = end - start
+    t = np.clip(np.dot(point - start, along) / max(np.dot(along, along), 1e-12), 0.0, 1.0)
+    return float(np.linalg.norm(point - (start + t * along)))
+
+
+class ScriptedExpert:
+    """Picks up ``task``'s object from any state; ``seed`` draws the style (None: the mean style)."""
+
+    def __init__(self, task: str, seed: int | None = 0):
+        self.object = object_spec(task)
+        self.reset(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.style = Style() if seed is None else Style.sample(np.random.default_rng(seed))
+        self._paused = 0
+        self.phase = "approach"
+
+    # Geometry of the grasp, in the chopsticks frame (x along the stick, y towards the top stick).
+    def _grasp_offsets(self) -> tuple[np.ndarray, float, float]:
+        r = self.object.half_size
+        back = 0.6 * r + 0.002  # object centre this far behind the tips
+        lateral = r + STICK_RADIUS + 0.002  # and this far beside the bottom stick's axis
+        reach = STICK_LENGTH - back
+        contact = 2 * (r + STICK_RADIUS) / reach  # opening at which both sticks touch
+        opened = (2 * (r + STICK_RADIUS) + 0.008) / reach
+        return np.array([-back, lateral, 0.0]), contact, opened
+
+    def act(self, state: np.ndarray) -> np.ndarray:
+        state = np.asarray(state, dtype=np.float64)
+        tip, quat, opening, obj = state[layout.POS], state[layout.QUAT], state[layout.OPENING], state[layout.OBJECT]
+        s = self.style
+        yaw = np.arctan2(obj[1], obj[0]) + s.yaw_offset
+        grasp_quat = orientation_quat(yaw, s.pitch, s.roll)
+        grasp_rot = Rotation.from_quat(grasp_quat, scalar_first=True)
+        offset, contact, opened = self._grasp_offsets()
+        grasp = obj - grasp_rot.apply(offset)
+        # Keep the tip clear of the plate, whose height the resting object tells.
+        grasp[2] = max(grasp[2], obj[2] - self.object.half_size + STICK_RADIUS + 0.0015)
+        above = grasp + np.array([0.0, 0.0, s.approach_height])
+
+        rel = Rotation.from_quat(quat, scalar_first=True).inv().apply(obj - tip)  # object in the sticks' frame
+        reach = STICK_LENGTH + rel[0]
+        between = (
+            -0.035 < rel[0] < 0.004
+            and -0.002 < rel[1] < reach * opening + 0.002
+            and abs(rel[2]) < self.object.half_size + 0.004
+        )
+        at_grasp = np.linalg.norm(tip - grasp) < 0.002
+        off_path = _distance_to_segment(tip, above, grasp)
+
+        if between and opening < contact + 0.02:
+            self.phase = "lift"
+            target, target_opening = grasp + np.array([0.0, 0.0, LIFT_HEIGHT + 0.03]), contact - SQUEEZE
+            target[:2] = tip[:2]
+        elif between and (at_grasp or opening < opened - 0.02):
+            self.phase = "close"
+            target, target_opening = grasp, contact - SQUEEZE
+        elif np.linalg.norm(tip - above) < 0.003 or (self.phase in ("descend", "close") and off_path < 0.006):
+            self.phase = "descend"
+            if self._paused < s.pause_steps:
+                self._paused += 1
+                return np.concatenate([tip, quat, [opening]])
+            target, target_opening = grasp, opened
+        else:
+            self.phase = "approach"
+            target, target_opening = above, opened
+
+        step = s.speed * LOOKAHEAD
+        delta = target - tip
+        dist = np.linalg.norm(delta)
+        position = target if dist <= step else tip + delta * (step / dist)
+        return np.concatenate(
+            [position, self._turn(quat, grasp_quat, 1.5 * LOOKAHEAD), [np.clip(target_opening, *OPENING_RANGE)]]
+        )
+
+    @staticmethod
+    def _turn(current: np.ndarray, target: np.ndarray, max_angle: float) -> np.ndarray:
+        """Rotate from ``current`` towards ``target`` by at most ``max_angle`` (rad)."""
+        rots = Rotation.from_quat(np.stack([current, target]), scalar_first=True)
+        angle = (rots[1] * rots[0].inv()).magnitude()
+        if angle <= max_angle:
+            return layout.canonicalize_quat(target)
+        quat = Slerp([0.0, 1.0], rots)(max_angle / angle).as_quat(scalar_first=True)
+        return layout.canonicalize_quat(quat)
+
+

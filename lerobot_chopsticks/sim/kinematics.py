@@ -1,0 +1,113 @@
+"""The robot's kinematic model (Pinocchio, built from the same MJCF as the simulation) and IK.
+
+``model_error`` reproduces the paper's setting (Sec. III-A): the model the controller and the
+state estimate use is off from the real robot by millimetres at the tip. Seeded perturbations
+of every arm joint's placement and of the chopsticks' mounting give the believed model; the
+simulated robot keeps the nominal one. ``model_error = 0`` makes both the same.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from lerobot_chopsticks.sim.scene import ARM_JOINTS, OPENING_JOINT, ROBOT_XML
+
+# Perturbation scale at model_error = 1: per joint placement and at the stick mounting. Gives
+# a tip error of a few mm over the workspace (measured by benchmarks/bench_sim.py).
+TRANSLATION_STD = 0.0008  # m
+ROTATION_STD = 0.0015  # rad
+ORIENTATION_WEIGHT = 0.2  # m per rad: how IK trades orientation error against position error
+
+
+@cache
+def _nominal_model() -> pin.Model:
+    """Pinocchio model of chopsticks_robot.xml with a "tip" frame at the MJCF site of that name."""
+    model = pin.buildModelFromMJCF(str(ROBOT_XML))
+    mj = mujoco.MjModel.from_xml_path(str(ROBOT_XML))
+    sid = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, "tip")
+    body = mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_BODY, mj.site_bodyid[sid])
+    parent = model.frames[model.getFrameId(body)]
+    site = pin.SE3(pin.Quaternion(*mj.site_quat[sid]).matrix(), mj.site_pos[sid].copy())
+    model.addFrame(pin.Frame("tip", parent.parentJoint, model.getFrameId(body), parent.placement * site, pin.OP_FRAME))
+    if tuple(model.names[1:]) != (*ARM_JOINTS, OPENING_JOINT):
+        raise RuntimeError(f"unexpected joint order in {ROBOT_XML}: {list(model.names[1:])}")
+    return model
+
+
+def _perturb(placement: pin.SE3, rng: np.random.Generator, scale: float) -> pin.SE3:
+    delta = pin.SE3(pin.exp3(rng.normal(0.0, ROTATION_STD * scale, 3)), rng.normal(0.0, TRANSLATION_STD * scale, 3))
+    return placement * delta
+
+
+class Kinematics:
+    """Forward and inverse kinematics of the chopsticks' tip frame, for the 6 arm joints.
+
+    Configurations ``q`` are the 6 arm joint angles (the opening hinge does not move the tip).
+    """
+
+    def __init__(self, model_error: float = 0.0, seed: int = 0):
+        if model_error < 0:
+            raise ValueError(f"model_error must be >= 0, got {model_error}")
+        self.model = _nominal_model().copy()
+        if model_error > 0:
+            rng = np.random.default_rng(seed)
+            for j in range(1, len(ARM_JOINTS) + 1):
+                self.model.jointPlacements[j] = _perturb(self.model.jointPlacements[j], rng, model_error)
+            tip = self.model.frames[self.model.getFrameId("tip")]
+            tip.placement = _perturb(tip.placement, rng, model_error)
+        self.data = self.model.createData()
+        self.tip_id = self.model.getFrameId("tip")
+        self.lower = self.model.lowerPositionLimit[:6].copy()
+        self.upper = self.model.upperPositionLimit[:6].copy()
+        self._q = np.zeros(self.model.nq)
+
+    def tip_transform(self, q: np.ndarray) -> pin.SE3:
+        self._q[:6] = q
+        pin.framesForwardKinematics(self.model, self.data, self._q)
+        return self.data.oMf[self.tip_id]
+
+    def tip_pose(self, q: np.ndarray) -> np.ndarray:
+        """The 7-D tip pose [x, y, z, qw, qx, qy, qz] (quaternion not canonicalised)."""
+        placement = self.tip_transform(q)
+        quat = pin.Quaternion(placement.rotation)
+        return np.array([*placement.translation, quat.w, quat.x, quat.y, quat.z])
+
+    def solve_ik(
+        self,
+        position: np.ndarray,
+        quat_wxyz: np.ndarray,
+        q_init: np.ndarray,
+        max_iters: int = 20,
+        tol: float = 1e-5,
+        damping: float = 1e-3,
+    ) -> tuple[np.ndarray, float]:
+        """Damped-least-squares IK from ``q_init``, clamped to the joint limits.
+
+        Returns ``(q, residual)``; the residual is the norm of [position error (m),
+        ORIENTATION_WEIGHT * rotation error (rad)] at the returned ``q``.
+        """
+        w, x, y, z = quat_wxyz
+        target_rot = pin.Quaternion(w, x, y, z).normalized().matrix()
+        q = np.clip(np.asarray(q_init, dtype=np.float64), self.lower, self.upper)
+        full = np.zeros(self.model.nq)
+        residual = np.inf
+        for iteration in range(max_iters + 1):
+            full[:6] = q
+            pin.computeJointJacobians(self.model, self.data, full)
+            pin.updateFramePlacement(self.model, self.data, self.tip_id)
+            current = self.data.oMf[self.tip_id]
+            err = np.empty(6)
+            err[:3] = position - current.translation
+            err[3:] = ORIENTATION_WEIGHT * pin.log3(target_rot @ current.rotation.T)
+            residual = float(np.linalg.norm(err))
+            if residual < tol or iteration == max_iters:
+                break
+            jac = pin.getFrameJacobian(self.model, self.data, self.tip_id, pin.LOCAL_WORLD_ALIGNED)[:, :6]
+            jac[3:] *= ORIENTATION_WEIGHT
+            dq = jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(6), err)
+            q = np.clip(q + dq, self.lower, self.upper)
+        return q, residual
