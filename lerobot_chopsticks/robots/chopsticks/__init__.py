@@ -1,0 +1,3 @@
+from .config_chopsticks import ChopsticksRobotConfig
+
+__all__ = ["ChopsticksRobotConfig"]

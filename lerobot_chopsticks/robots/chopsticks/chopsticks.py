@@ -1,0 +1,136 @@
+"""The chopstick robot as a LeRobot ``Robot``, with the MuJoCo simulation as its backend.
+
+It behaves like a physical robot to LeRobot's loops: ``get_observation()`` reads the current
+state without moving anything, ``send_action()`` commands a target pose which the robot tracks
+for one control period (1/fps s of simulated time); the caller paces the loop in real time.
+
+Scene resets (robot back near its home configuration, object re-placed): at ``connect()`` with
+``seed`` (or at ``object_xy``), and whenever an action carries a truthy ``scene.reset`` key, with
+the next seed. A reset action moves nothing else; see docs/ROBOT.md.
+"""
+
+from __future__ import annotations
+
+import logging
+from functools import cached_property
+
+import numpy as np
+from lerobot.lerobot_types import RobotAction, RobotObservation
+from lerobot.robots.robot import Robot
+from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
+
+from lerobot_chopsticks.data.features import CAMERA, FPS, action_hw_features, observation_hw_features
+from lerobot_chopsticks.layout import ACTION_NAMES, STATE_NAMES
+
+from .config_chopsticks import SCENE_RESET, ChopsticksRobotConfig
+
+logger = logging.getLogger(__name__)
+
+
+class ChopsticksRobot(Robot):
+    config_class = ChopsticksRobotConfig
+    name = "chopsticks"
+
+    def __init__(self, config: ChopsticksRobotConfig):
+        super().__init__(config)
+        self.config = config
+        self.steps_per_action = FPS // config.fps
+        self.env = None  # ChopsticksEnv while connected
+        self.scene_seed: int | None = None
+        self._state: np.ndarray | None = None
+        # lerobot-record sizes its image writers by len(robot.cameras).
+        self.cameras: dict[str, tuple[int, int, int]] = (
+            {CAMERA: (config.camera_height, config.camera_width, 3)} if config.camera else {}
+        )
+
+    @cached_property
+    def observation_features(self) -> dict[str, type | tuple]:
+        return observation_hw_features(self.cameras.get(CAMERA))
+
+    @cached_property
+    def action_features(self) -> dict[str, type]:
+        return action_hw_features()
+
+    @property
+    def is_connected(self) -> bool:
+        return self.env is not None
+
+    @property
+    def is_calibrated(self) -> bool:
+        return True  # the simulation needs no calibration
+
+    def calibrate(self) -> None:
+        pass
+
+    def configure(self) -> None:
+        pass
+
+    @check_if_already_connected
+    def connect(self, calibrate: bool = True) -> None:
+        from lerobot_chopsticks.sim.env import ChopsticksEnv  # MuJoCo only once connecting
+
+        c = self.config
+        self.env = ChopsticksEnv(
+            task=c.task,
+            placement=c.placement,
+            model_error=c.model_error,
+            model_error_seed=c.model_error_seed,
+            actuation_noise=c.actuation_noise,
+            render_mode="rgb_array" if c.camera else None,
+            camera=c.camera or "front",
+            width=c.camera_width,
+            height=c.camera_height,
+        )
+        seed = c.seed if c.seed is not None else int(np.random.default_rng().integers(2**31))
+        options = {"object_xy": c.object_xy} if c.object_xy is not None else None
+        self._reset_scene(seed, options)
+        logger.info(f"{self} connected (sim backend, {c.task}, {c.fps} Hz).")
+
+    def _reset_scene(self, seed: int, options: dict | None = None) -> None:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.scene_seed = seed
+        self._state = obs["agent_pos"]
+        logger.info(f"{self} scene reset: seed={seed}, object_xy={info['object_xy'].round(4).tolist()}")
+
+    @check_if_not_connected
+    def get_observation(self) -> RobotObservation:
+        obs: RobotObservation = dict(zip(STATE_NAMES, self._state.tolist(), strict=True))
+        if self.cameras:
+            obs[CAMERA] = self.env.render()
+        return obs
+
+    @check_if_not_connected
+    def send_action(self, action: RobotAction) -> RobotAction:
+        """Track the target pose for one control period; return the target as applied.
+
+        An action with a truthy ``scene.reset`` resets the scene instead and returns ``{}``.
+        """
+        if action.get(SCENE_RESET):
+            self._reset_scene(self.scene_seed + 1)
+            return {}
+        target = self._target_from(action)
+        for _ in range(self.steps_per_action):
+            obs, _, _, _, info = self.env.step(target)
+            if info["physics_error"]:
+                raise RuntimeError(
+                    f"{self}: the MuJoCo simulation became unstable (scene seed {self.scene_seed}); "
+                    f"last target {dict(zip(ACTION_NAMES, target.tolist(), strict=True))}"
+                )
+        self._state = obs["agent_pos"]
+        return dict(zip(ACTION_NAMES, target.tolist(), strict=True))
+
+    def _target_from(self, action: RobotAction) -> np.ndarray:
+        unknown = set(action) - set(ACTION_NAMES) - {SCENE_RESET}
+        missing = [name for name in ACTION_NAMES if name not in action]
+        if unknown or missing:
+            raise ValueError(
+                f"{self}: action must have the keys {list(ACTION_NAMES)} (optionally {SCENE_RESET!r}); "
+                f"missing {missing}, unknown {sorted(unknown)}"
+            )
+        return np.array([float(action[name]) for name in ACTION_NAMES])  # the env rejects non-finite values
+
+    @check_if_not_connected
+    def disconnect(self) -> None:
+        self.env.close()
+        self.env = None
+        logger.info(f"{self} disconnected.")

@@ -1,0 +1,51 @@
+"""Configuration of the chopstick robot (``--robot.type=chopsticks``).
+
+Cheap to import: no MuJoCo here; the simulation starts in ``ChopsticksRobot.connect()``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lerobot.robots.config import RobotConfig
+
+from lerobot_chopsticks.data.features import FPS
+
+BACKENDS = ("sim",)
+# Optional action key (not an action feature, so never recorded): a truthy value asks the sim
+# backend to reset the scene, the way a person re-places the object between physical episodes.
+SCENE_RESET = "scene.reset"
+
+
+@RobotConfig.register_subclass("chopsticks")
+@dataclass
+class ChopsticksRobotConfig(RobotConfig):
+    # Only "sim" (MuJoCo, in-process) exists; docs/ROBOT.md specifies what a hardware backend implements.
+    backend: str = "sim"
+    # Control rate: each send_action advances the simulation by 1/fps s, so a loop paced at this fps
+    # (lerobot-record/-replay/-teleoperate's --fps or --dataset.fps) runs the sim in real time.
+    fps: int = FPS
+    # Passed to ChopsticksEnv (same defaults).
+    task: str = "cube"
+    placement: str = "random"
+    model_error: float = 1.0
+    model_error_seed: int = 0
+    actuation_noise: float = 2e-4
+    # Seed of the scene at connect(); the k-th scene reset after it uses seed + k. None: a random seed.
+    seed: int | None = 0
+    # Place the object here at connect() instead of by the seed (e.g. to replay a recorded placement).
+    object_xy: tuple[float, float] | None = None
+    # MuJoCo camera rendered as the "top" image observation; None: no image.
+    camera: str | None = None
+    camera_width: int = 320
+    camera_height: int = 240
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.backend not in BACKENDS:
+            raise ValueError(
+                f"robot.backend={self.backend!r} is not available; implemented: {list(BACKENDS)}. "
+                "A hardware backend must implement the joint-level interface in docs/ROBOT.md."
+            )
+        if self.fps <= 0 or FPS % self.fps:
+            raise ValueError(f"robot.fps must divide the simulation's {FPS} Hz control rate, got {self.fps}")

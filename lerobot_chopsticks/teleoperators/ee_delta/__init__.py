@@ -1,0 +1,3 @@
+from .config_ee_delta import ChopsticksGamepadTeleopConfig, ChopsticksKeyboardTeleopConfig
+
+__all__ = ["ChopsticksGamepadTeleopConfig", "ChopsticksKeyboardTeleopConfig"]

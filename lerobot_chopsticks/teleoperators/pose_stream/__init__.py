@@ -1,0 +1,3 @@
+from .config_pose_stream import PoseStreamTeleopConfig
+
+__all__ = ["PoseStreamTeleopConfig"]

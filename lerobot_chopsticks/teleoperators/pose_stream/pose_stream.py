@@ -1,0 +1,181 @@
+"""Teleoperation by following absolute chopstick poses from an external tracker (paper Sec. III-A).
+
+The tracker (or a script standing in for it) sends messages in the format of
+:mod:`.protocol` to a loopback UDP socket, or they are read from a file, one line per control
+step. ``get_action()`` returns the latest valid target pose; it waits for the first one (up to
+``first_pose_timeout_s``) and never blocks afterwards. A malformed, stale or reordered message
+is rejected: it is logged with where it came from and what is wrong, counted in ``rejected``,
+and the last good target is kept, so it does not move the robot. A reset message makes the next
+action carry the robot's ``scene.reset`` key.
+"""
+
+from __future__ import annotations
+
+import logging
+import socket
+import time
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from lerobot.lerobot_types import RobotAction
+from lerobot.teleoperators.teleoperator import Teleoperator
+from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
+
+from lerobot_chopsticks.data.features import action_hw_features
+from lerobot_chopsticks.layout import ACTION_NAMES
+from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET
+
+from .config_pose_stream import PoseStreamTeleopConfig
+from .protocol import MAX_MESSAGE_BYTES, StreamMessageError, parse_message
+
+logger = logging.getLogger(__name__)
+
+POLL_INTERVAL_S = 0.001
+
+
+class UdpSource:
+    """Non-blocking UDP socket; ``read()`` drains the datagrams that have arrived."""
+
+    def __init__(self, host: str, port: int):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((host, port))
+        self.sock.setblocking(False)
+        self.address = self.sock.getsockname()  # the bound (host, port); port 0 picks a free one
+        self._count = 0
+        self.exhausted = False  # a socket can always receive more
+
+    def read(self) -> list[tuple[str, bytes]]:
+        messages = []
+        while True:
+            try:
+                data, sender = self.sock.recvfrom(MAX_MESSAGE_BYTES + 1)
+            except BlockingIOError:
+                return messages
+            self._count += 1
+            messages.append(
+                (f"udp://{self.address[0]}:{self.address[1]} datagram {self._count} from {sender}", data)
+            )
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class FileSource:
+    """A file of messages, one per line; ``read()`` returns the next non-blank line, if any."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise FileNotFoundError(f"pose-stream file {self.path} does not exist")
+        self._file: IO[bytes] = self.path.open("rb")
+        self._line = 0
+        self.exhausted = False
+
+    def read(self) -> list[tuple[str, bytes]]:
+        while not self.exhausted:
+            raw = self._file.readline()
+            self._line += 1
+            if not raw:
+                self.exhausted = True
+            elif raw.strip():
+                return [(f"{self.path} line {self._line}", raw)]
+        return []
+
+    def close(self) -> None:
+        self._file.close()
+
+
+class PoseStreamTeleop(Teleoperator):
+    config_class = PoseStreamTeleopConfig
+    name = "chopsticks_pose_stream"
+
+    def __init__(self, config: PoseStreamTeleopConfig):
+        super().__init__(config)
+        self.config = config
+        self.source: UdpSource | FileSource | None = None
+        self.target: np.ndarray | None = None
+        self.rejected = 0
+        self.last_error: str | None = None
+        self._last_seq: int | None = None
+        self._reset_pending = False
+
+    @property
+    def action_features(self) -> dict:
+        return action_hw_features()
+
+    @property
+    def feedback_features(self) -> dict:
+        return {}
+
+    @property
+    def is_connected(self) -> bool:
+        return self.source is not None
+
+    @property
+    def is_calibrated(self) -> bool:
+        return True
+
+    def calibrate(self) -> None:
+        pass
+
+    def configure(self) -> None:
+        pass
+
+    @check_if_already_connected
+    def connect(self, calibrate: bool = True) -> None:
+        c = self.config
+        self.source = UdpSource(c.host, c.port) if c.source == "udp" else FileSource(c.path)
+        self.target, self._last_seq, self._reset_pending = None, None, False
+
+    @check_if_not_connected
+    def get_action(self) -> RobotAction:
+        self._receive()
+        if self.target is None:
+            self._wait_for_first_pose()
+        action: RobotAction = dict(zip(ACTION_NAMES, self.target.tolist(), strict=True))
+        if self._reset_pending:
+            self._reset_pending = False
+            action[SCENE_RESET] = True
+        return action
+
+    def _receive(self) -> None:
+        for where, raw in self.source.read():
+            try:
+                message = parse_message(raw, self.config.quat_norm_tol)
+                if message.seq is not None and self._last_seq is not None and message.seq <= self._last_seq:
+                    raise StreamMessageError(
+                        f"field 'seq' is {message.seq}, not above the last accepted {self._last_seq} "
+                        "(stale or reordered)"
+                    )
+            except StreamMessageError as e:
+                self.rejected += 1
+                self.last_error = f"{where}: {e}"
+                logger.error(f"rejected pose-stream message ({self.last_error}); keeping the last target")
+                continue
+            if message.seq is not None:
+                self._last_seq = message.seq
+            if message.reset:
+                self._reset_pending = True
+            else:
+                self.target = message.pose
+
+    def _wait_for_first_pose(self) -> None:
+        deadline = time.monotonic() + self.config.first_pose_timeout_s
+        while self.target is None:
+            if self.source.exhausted or time.monotonic() > deadline:
+                where = self.config.path if self.config.source == "file" else self.source.address
+                raise TimeoutError(
+                    f"{self}: no valid pose from {self.config.source} source {where} "
+                    f"({self.rejected} messages rejected; last error: {self.last_error})"
+                )
+            time.sleep(POLL_INTERVAL_S)
+            self._receive()
+
+    def send_feedback(self, feedback: dict[str, Any]) -> None:
+        pass
+
+    @check_if_not_connected
+    def disconnect(self) -> None:
+        self.source.close()
+        self.source = None

@@ -1,0 +1,174 @@
+"""The pose-stream protocol and teleoperator: valid messages are followed, malformed ones rejected."""
+
+import json
+import socket
+import time
+
+import numpy as np
+import pytest
+from lerobot.teleoperators import make_teleoperator_from_config
+from lerobot.utils.errors import DeviceNotConnectedError
+
+from lerobot_chopsticks.layout import ACTION_NAMES
+from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET
+from lerobot_chopsticks.teleoperators.pose_stream.config_pose_stream import PoseStreamTeleopConfig
+from lerobot_chopsticks.teleoperators.pose_stream.pose_stream import PoseStreamTeleop
+from lerobot_chopsticks.teleoperators.pose_stream.protocol import (
+    MAX_MESSAGE_BYTES,
+    StreamMessageError,
+    encode_message,
+    parse_message,
+)
+
+POSE = np.array([0.45, 0.02, 0.10, 1.0, 0.0, 0.0, 0.0, 0.1])
+OTHER = np.array([0.46, -0.01, 0.11, 0.0, 0.0, 1.0, 0.0, 0.2])
+
+
+def test_parse_normalises_and_canonicalises_the_quaternion():
+    raw = json.dumps({"seq": 3, "pose": [0.4, 0.0, 0.1, -0.6, 0.0, -0.8, 0.0005, 0.1]})
+    message = parse_message(raw)
+    assert message.seq == 3 and not message.reset
+    q = message.pose[3:7]
+    assert q[0] > 0 and np.linalg.norm(q) == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_allclose(q, [0.6, 0.0, 0.8, -0.0005], atol=1e-3)
+
+
+def test_encode_parse_round_trip():
+    message = parse_message(encode_message(POSE, seq=7))
+    assert message.seq == 7
+    np.testing.assert_array_equal(message.pose, POSE)
+    reset = parse_message(encode_message(reset=True))
+    assert reset.reset and reset.pose is None and reset.seq is None
+
+
+@pytest.mark.parametrize(
+    ("raw", "match"),
+    [
+        (b"{not json", "not JSON"),
+        (b"\xff\xfe", "not UTF-8"),
+        (b"[1, 2, 3]", "JSON object"),
+        (b'{"pose": [0.4, 0, 0.1, 1, 0, 0, 0, 0.1], "poes": 1}', r"unknown field.*poes"),
+        (b'{"pose": [0.4, 0, 0.1, 1, 0, 0, 0]}', r"'pose' must be a list of 8 numbers, got 7 values"),
+        (b'{"pose": "0.4 0 0.1 1 0 0 0 0.1"}', r"'pose' must be a list of 8 numbers, got str"),
+        (b'{"pose": [0.4, 0, "x", 1, 0, 0, 0, 0.1]}', r"'pose'\[2\] must be a number"),
+        (b'{"pose": [0.4, 0, true, 1, 0, 0, 0, 0.1]}', r"'pose'\[2\] must be a number"),
+        (b'{"pose": [0.4, NaN, 0.1, 1, 0, 0, 0, 0.1]}', r"'pose'\[1\] is not finite"),
+        (b'{"pose": [0.4, 0, 0.1, 1, 0, 0, 0, Infinity]}', r"'pose'\[7\] is not finite"),
+        (b'{"pose": [0.4, 0, 0.1, 1, 0, 0, 0.1, 0.1]}', "unit quaternion, norm is 1.00499"),
+        (b'{"pose": [0.4, 0, 0.1, 0, 0, 0, 0, 0.1]}', "unit quaternion, norm is 0"),
+        (b'{"seq": 1}', "exactly one of"),
+        (b'{"pose": [0.4, 0, 0.1, 1, 0, 0, 0, 0.1], "reset": true}', "exactly one of"),
+        (b'{"reset": false}', "'reset' must be true"),
+        (b'{"seq": -1, "reset": true}', "'seq' must be a non-negative integer"),
+        (b'{"seq": 1.5, "reset": true}', "'seq' must be a non-negative integer"),
+        (b'{"seq": true, "reset": true}', "'seq' must be a non-negative integer"),
+        (b" " * (MAX_MESSAGE_BYTES + 1), "more than"),
+    ],
+)
+def test_malformed_messages_are_rejected_naming_the_problem(raw, match):
+    with pytest.raises(StreamMessageError, match=match):
+        parse_message(raw)
+
+
+def _file_teleop(tmp_path, lines: list[bytes | str], **kwargs) -> PoseStreamTeleop:
+    path = tmp_path / "poses.jsonl"
+    path.write_bytes(b"".join((line.encode() if isinstance(line, str) else line) + b"\n" for line in lines))
+    config = PoseStreamTeleopConfig(source="file", path=path, calibration_dir=tmp_path, **kwargs)
+    return make_teleoperator_from_config(config)
+
+
+def _pose(action: dict) -> np.ndarray:
+    return np.array([action[name] for name in ACTION_NAMES])
+
+
+def test_file_stream_keeps_the_last_good_target_across_bad_lines_and_eof(tmp_path):
+    teleop = _file_teleop(
+        tmp_path,
+        [
+            encode_message(POSE, seq=1),
+            "",
+            '{"pose": [1, 2]}',
+            encode_message(OTHER, seq=1),
+            encode_message(OTHER, seq=2),
+        ],
+    )
+    assert isinstance(teleop, PoseStreamTeleop)
+    with pytest.raises(DeviceNotConnectedError):
+        teleop.get_action()
+    teleop.connect()
+    actions = [teleop.get_action() for _ in range(5)]
+    assert all(set(a) == set(ACTION_NAMES) for a in actions)
+    np.testing.assert_array_equal(_pose(actions[0]), POSE)
+    # line 3 is malformed, line 4 repeats seq 1 (stale): both rejected, the target stays.
+    np.testing.assert_array_equal(_pose(actions[1]), POSE)
+    np.testing.assert_array_equal(_pose(actions[2]), POSE)
+    assert teleop.rejected == 2
+    assert "poses.jsonl line 4" in teleop.last_error and "stale" in teleop.last_error
+    np.testing.assert_array_equal(_pose(actions[3]), [0.46, -0.01, 0.11, 0.0, 0.0, 1.0, 0.0, 0.2])
+    np.testing.assert_array_equal(_pose(actions[4]), _pose(actions[3]))  # end of file: hold
+    teleop.disconnect()
+
+
+def test_reset_message_sets_the_scene_reset_key_once(tmp_path):
+    teleop = _file_teleop(tmp_path, [encode_message(POSE), encode_message(reset=True), encode_message(OTHER)])
+    teleop.connect()
+    first, reset, after = teleop.get_action(), teleop.get_action(), teleop.get_action()
+    assert SCENE_RESET not in first and SCENE_RESET not in after
+    assert reset[SCENE_RESET] is True
+    np.testing.assert_array_equal(_pose(reset), POSE)
+
+
+def test_a_stream_without_any_valid_pose_fails_clearly(tmp_path):
+    teleop = _file_teleop(tmp_path, ['{"pose": []}', "oops"])
+    teleop.connect()
+    with pytest.raises(TimeoutError, match=r"no valid pose.*2 messages rejected.*line 2"):
+        teleop.get_action()
+
+
+def test_missing_file_is_reported(tmp_path):
+    config = PoseStreamTeleopConfig(source="file", path=tmp_path / "absent.jsonl", calibration_dir=tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"absent\.jsonl"):
+        PoseStreamTeleop(config).connect()
+
+
+def test_config_validation(tmp_path):
+    with pytest.raises(ValueError, match="source"):
+        PoseStreamTeleopConfig(source="serial")
+    with pytest.raises(ValueError, match=r"teleop\.path"):
+        PoseStreamTeleopConfig(source="file")
+
+
+def test_udp_stream_follows_the_latest_datagram_and_rejects_bad_ones(tmp_path):
+    teleop = PoseStreamTeleop(
+        PoseStreamTeleopConfig(port=0, calibration_dir=tmp_path, first_pose_timeout_s=2)
+    )
+    teleop.connect()
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        address = teleop.source.address
+
+        def send(*messages: bytes) -> None:
+            for m in messages:
+                sender.sendto(m, address)
+            time.sleep(0.05)  # loopback delivery
+
+        send(encode_message(POSE, seq=10))
+        np.testing.assert_array_equal(_pose(teleop.get_action()), POSE)
+        send(b'{"pose": [0.4, 0, 0.1, 2, 0, 0, 0, 0.1], "seq": 11}', encode_message(OTHER, seq=9))
+        np.testing.assert_array_equal(_pose(teleop.get_action()), POSE)
+        assert teleop.rejected == 2 and "datagram 3" in teleop.last_error
+        send(encode_message(OTHER, seq=12), encode_message(POSE, seq=13))
+        np.testing.assert_array_equal(_pose(teleop.get_action()), POSE)  # the latest of the two
+    finally:
+        sender.close()
+        teleop.disconnect()
+
+
+def test_udp_without_a_sender_times_out(tmp_path):
+    teleop = PoseStreamTeleop(
+        PoseStreamTeleopConfig(port=0, calibration_dir=tmp_path, first_pose_timeout_s=0.05)
+    )
+    teleop.connect()
+    with pytest.raises(TimeoutError, match="udp source"):
+        teleop.get_action()
+    teleop.disconnect()
