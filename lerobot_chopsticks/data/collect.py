@@ -1,0 +1,247 @@
+"""``lerobot-chopsticks collect --task ball14 --root DIR --repo-id USER/NAME``: scripted-expert
+demonstrations from the MuJoCo sim as a LeRobotDataset (one dataset per object).
+
+Worker processes run whole episodes at simulation speed (seed ``s`` -> ``env.reset(seed=s)``,
+``expert.reset(s)``); the main process takes their results in seed order, keeps the first
+``--episodes`` successful ones and writes them while the workers go on, so 1 and 2 workers
+give the same dataset. Dropped episodes are counted by reason (timeout, physics_error,
+failed, error, invalid).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections import Counter, deque
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from lerobot_chopsticks.data.options import add_output_arguments, write_mode
+from lerobot_chopsticks.data.trajectory import EpisodeInfo, RawDataError, Trajectory
+
+PAPER_EPISODES = 500  # successful demonstrations per object (paper, Appendix A)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--task", required=True, metavar="OBJECT", help="cube, ball20 or ball14")
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        default=PAPER_EPISODES,
+        help="successful episodes to keep (default: the paper's 500)",
+    )
+    parser.add_argument(
+        "--max-attempts", type=int, help="give up after this many episodes (default: 3 x --episodes + 10)"
+    )
+    parser.add_argument(
+        "--workers", type=int, default=min(2, os.cpu_count() or 1), help="simulation processes"
+    )
+    parser.add_argument(
+        "--seed-start", type=int, help="first env seed (default: 0, or after the largest seed when appending)"
+    )
+    parser.add_argument("--placement", choices=("random", "grid"), default="random")
+    parser.add_argument(
+        "--model-error", type=float, default=1.0, help="scale of the seeded kinematic model error"
+    )
+    parser.add_argument("--model-error-seed", type=int, default=0, help="which simulated 'physical robot'")
+    parser.add_argument(
+        "--actuation-noise", type=float, help="std of per-step joint-target noise (default: env's)"
+    )
+    parser.add_argument("--max-episode-steps", type=int, default=1500)
+    parser.add_argument(
+        "--video", action="store_true", help="add the rendered 'front' camera as a video stream"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_output_arguments(parser)
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    seed: int
+    outcome: str  # "success", "timeout", "physics_error", "failed" or "error"
+    trajectory: Trajectory | None = None  # only for successes
+    message: str = ""  # for "error": the exception the episode raised
+
+
+_worker: tuple | None = None  # (env, expert, video) of this worker process
+
+
+def _init_worker(task: str, env_kwargs: dict, video: bool) -> None:
+    global _worker
+    if video:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+    from lerobot_chopsticks.sim.env import ChopsticksEnv
+    from lerobot_chopsticks.sim.expert import ScriptedExpert
+
+    env = ChopsticksEnv(task=task, render_mode="rgb_array" if video else None, **env_kwargs)
+    _worker = (env, ScriptedExpert(task), video)
+
+
+def run_episode(seed: int) -> EpisodeResult:
+    """One scripted-expert episode in this worker's env; the trajectory only if it succeeded."""
+    try:
+        return _episode(*_worker, seed)
+    except Exception as err:  # a crashing episode is dropped and reported, not fatal
+        return EpisodeResult(seed, "error", message=f"{type(err).__name__}: {err}")
+
+
+def _episode(env, expert, video: bool, seed: int) -> EpisodeResult:
+    obs, info = env.reset(seed=seed)
+    expert.reset(seed)
+    states, actions, images = [], [], []
+    while True:
+        state = obs["agent_pos"]
+        action = expert.act(state)
+        states.append(state)
+        actions.append(action)
+        if video:
+            images.append(env.render())
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    if info.get("physics_error"):
+        return EpisodeResult(seed, "physics_error")
+    if not info["is_success"]:
+        return EpisodeResult(seed, "timeout" if truncated else "failed")
+    episode_info = EpisodeInfo(
+        trajectory_id=f"{env.task}_seed{seed}",
+        object=env.task,
+        placement=env.placement,
+        seed=seed,
+        success=True,
+        model_error_seed=int(info["model_error_seed"]),
+        source="sim",
+    )
+    return EpisodeResult(
+        seed,
+        "success",
+        Trajectory(
+            episode_info, np.array(states), np.array(actions), images=np.array(images) if video else None
+        ),
+    )
+
+
+def simulate(
+    task: str, seeds: range, workers: int, env_kwargs: dict, video: bool = False
+) -> Iterator[EpisodeResult]:
+    """Results of ``run_episode`` for ``seeds``, in seed order, from ``workers`` spawned processes.
+
+    At most 2 episodes per worker are in flight, so the workers never run far ahead of the
+    consumer; closing the iterator terminates them.
+    """
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")  # no fork of a parent holding threads
+    with context.Pool(workers, initializer=_init_worker, initargs=(task, env_kwargs, video)) as pool:
+        pending: deque = deque()
+        seed_iter = iter(seeds)
+        while True:
+            while len(pending) < 2 * workers and (seed := next(seed_iter, None)) is not None:
+                pending.append(pool.apply_async(run_episode, (seed,)))
+            if not pending:
+                return
+            yield pending.popleft().get()
+
+
+def successful_trajectories(
+    results: Iterator[EpisodeResult], episodes: int, dropped: Counter, on_result=None
+) -> Iterator[Trajectory]:
+    """The first ``episodes`` successful, valid trajectories; counts the others in ``dropped``."""
+    from lerobot_chopsticks.data.features import FPS
+    from lerobot_chopsticks.data.trajectory import validate_trajectory
+
+    kept = 0
+    for result in results:
+        trajectory = result.trajectory
+        if trajectory is None:
+            dropped[result.outcome] += 1
+            if result.message:
+                print(f"seed {result.seed}: {result.message}", file=sys.stderr)
+        else:
+            try:
+                trajectory = validate_trajectory(trajectory, FPS)
+            except RawDataError as err:
+                print(f"dropped invalid episode: {err}", file=sys.stderr)
+                dropped["invalid"] += 1
+                trajectory = None
+        if on_result is not None:
+            on_result(result)
+        if trajectory is not None:
+            kept += 1
+            yield trajectory
+            if kept >= episodes:
+                return
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from lerobot_chopsticks.data.hub import push_dataset
+    from lerobot_chopsticks.data.writer import read_episode_infos, task_string, write_dataset
+
+    try:
+        task_string(args.task)
+    except ValueError as err:
+        print(str(err), file=sys.stderr)
+        return 2
+    if args.episodes < 1 or args.workers < 1:
+        print("--episodes and --workers must be at least 1", file=sys.stderr)
+        return 2
+    mode = write_mode(args)
+    seed_start = args.seed_start
+    if seed_start is None:
+        existing_seeds = [i.seed for i in read_episode_infos(args.root)] if mode == "append" else []
+        seed_start = max(existing_seeds, default=-1) + 1
+    max_attempts = args.max_attempts or 3 * args.episodes + 10
+    env_kwargs = {
+        "placement": args.placement,
+        "model_error": args.model_error,
+        "model_error_seed": args.model_error_seed,
+        "max_episode_steps": args.max_episode_steps,
+    }
+    if args.actuation_noise is not None:
+        env_kwargs["actuation_noise"] = args.actuation_noise
+
+    dropped: Counter = Counter()
+    bar = tqdm(total=args.episodes, unit="ep", desc=f"collect {args.task}", disable=args.no_progress)
+    attempts = 0
+
+    def on_result(_: EpisodeResult) -> None:
+        nonlocal attempts
+        attempts += 1
+        successes = attempts - sum(dropped.values())
+        bar.set_postfix(success=f"{successes / attempts:.0%}", dropped=sum(dropped.values()), refresh=False)
+
+    results = simulate(
+        args.task, range(seed_start, seed_start + max_attempts), args.workers, env_kwargs, args.video
+    )
+    trajectories = successful_trajectories(results, args.episodes, dropped, on_result)
+    try:
+        summary = write_dataset(
+            trajectories, args.root, args.repo_id, args.task, mode, on_episode=lambda _: bar.update(1)
+        )
+    except (FileExistsError, FileNotFoundError, ValueError) as err:
+        print(str(err), file=sys.stderr)
+        return 1
+    finally:
+        results.close()  # stops the workers
+        bar.close()
+    reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(dropped.items())) or "none"
+    print(
+        f"kept {summary.episodes_written} of {attempts} episodes (seeds from {seed_start}), dropped "
+        f"{sum(dropped.values())} ({reasons}); {summary.root} holds {summary.total_episodes} episodes "
+        f"({summary.total_frames} frames)"
+    )
+    if args.push_to_hub:
+        push_dataset(summary.root, args.repo_id, private=args.private)
+        print(f"pushed to https://huggingface.co/datasets/{args.repo_id}")
+    if summary.episodes_written < args.episodes:
+        print(
+            f"only {summary.episodes_written} of {args.episodes} successful episodes in {max_attempts} attempts",
+            file=sys.stderr,
+        )
+        return 1
+    return 0

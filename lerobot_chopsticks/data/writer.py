@@ -1,0 +1,245 @@
+"""Writing trajectories as a LeRobotDataset v3.0, all or nothing.
+
+Only LeRobot's dataset API writes: ``LeRobotDataset.create`` / ``resume``, ``add_frame``,
+``save_episode`` (which computes the statistics the LeRobot way) and ``finalize``. The
+dataset is built in a staging directory beside ``root`` and moved into place at the end, so
+a failure leaves ``root`` as it was. Appending copies the existing dataset into staging and
+resumes it there; its earlier files are not rewritten (LeRobot starts new parquet files).
+
+Per-episode metadata (:class:`EpisodeInfo`) is stored as extra columns of LeRobot's own
+``meta/episodes/*/*.parquet``, so it is pushed with the dataset, kept by LeRobot's merge
+tools and usable in ``LeRobotDataset(..., episode_filter=lambda ep: ep["seed"] < 100)``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import tempfile
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import get_type_hints
+
+import datasets
+import lerobot.datasets.dataset_writer as dataset_writer
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
+from lerobot.utils.constants import ACTION, DEFAULT_FEATURES, OBS_STATE
+
+from lerobot_chopsticks.data.features import CAMERA, FPS, ROBOT_TYPE, dataset_features
+from lerobot_chopsticks.data.trajectory import EpisodeInfo, Trajectory
+
+IMAGE_KEY = f"observation.images.{CAMERA}"
+EPISODES_DIR = "meta/episodes"
+_ARROW_TYPES = {str: pa.string(), int: pa.int64(), bool: pa.bool_()}
+EPISODE_COLUMNS: dict[str, pa.DataType] = {
+    name: _ARROW_TYPES[hint] for name, hint in get_type_hints(EpisodeInfo).items()
+}
+
+
+class DatasetExistsError(FileExistsError):
+    pass
+
+
+@dataclass(frozen=True)
+class WriteSummary:
+    root: Path
+    episodes_written: int
+    frames_written: int
+    total_episodes: int
+    total_frames: int
+
+
+def task_string(object_name: str) -> str:
+    """The dataset's task (language instruction) for one object, as defined by the scene."""
+    from lerobot_chopsticks.sim.scene import OBJECTS
+
+    if object_name not in OBJECTS:
+        raise ValueError(f"unknown object '{object_name}' (known: {', '.join(OBJECTS)})")
+    return OBJECTS[object_name].task
+
+
+def is_dataset(root: Path) -> bool:
+    return (Path(root) / "meta" / "info.json").is_file()
+
+
+def read_episode_infos(root: Path) -> list[EpisodeInfo]:
+    """The per-episode metadata of the dataset at ``root``, in episode order."""
+    tables = [pq.read_table(p) for p in sorted((Path(root) / EPISODES_DIR).glob("*/*.parquet"))]
+    if not tables:
+        return []
+    table = pa.concat_tables([t.select(["episode_index", *EPISODE_COLUMNS]) for t in tables])
+    table = table.sort_by("episode_index")
+    rows = table.select(list(EPISODE_COLUMNS)).to_pylist()
+    return [EpisodeInfo(**row) for row in rows]
+
+
+def _comparable(features: dict) -> dict:
+    """Features without LeRobot's defaults and video encoder info; shapes as tuples."""
+    return {
+        key: (ft["dtype"], tuple(ft["shape"]), list(ft["names"]) if ft["names"] else None)
+        for key, ft in features.items()
+        if key not in DEFAULT_FEATURES
+    }
+
+
+def check_appendable(root: Path, camera_shape: tuple[int, int, int] | None, object_name: str) -> None:
+    """Raise ValueError unless trajectories of ``object_name`` with these features can be appended."""
+    meta = LeRobotDatasetMetadata(repo_id="local/append-check", root=root)
+    expected = _comparable(dataset_features(camera_shape))
+    if meta.fps != FPS or _comparable(meta.features) != expected:
+        raise ValueError(
+            f"{root}: cannot append, the dataset has fps {meta.fps} and features {_comparable(meta.features)}, "
+            f"the new trajectories fps {FPS} and features {expected}"
+        )
+    task = task_string(object_name)
+    existing = set(meta.tasks.index) if meta.tasks is not None else set()
+    if existing - {task}:
+        raise ValueError(
+            f"{root}: cannot append object '{object_name}' (task '{task}') to a dataset of tasks {sorted(existing)}"
+        )
+
+
+def _add_episode_columns(root: Path, infos: dict[int, EpisodeInfo]) -> None:
+    """Add the EpisodeInfo columns to every episodes file that lacks them (the new ones)."""
+    for path in sorted((root / EPISODES_DIR).glob("*/*.parquet")):
+        table = pq.read_table(path)
+        if set(EPISODE_COLUMNS) <= set(table.column_names):
+            continue
+        rows = [
+            infos.get(i, EpisodeInfo(trajectory_id=f"episode_{i}", object=""))
+            for i in table.column("episode_index").to_pylist()
+        ]
+        for name, arrow_type in EPISODE_COLUMNS.items():
+            table = table.append_column(name, pa.array([getattr(r, name) for r in rows], arrow_type))
+        pq.write_table(table, path)
+
+
+@contextlib.contextmanager
+def _skip_noop_image_embedding() -> Iterator[None]:
+    """Skip LeRobot's image embedding for episodes without ``image`` columns.
+
+    ``save_episode`` passes every episode through ``datasets``' ``embed_table_storage`` row by
+    row (about 85% of its time for our 19-float frames, see benchmarks/bench_data.py), yet that
+    call only changes tables with image columns; ours have none (cameras are stored as video),
+    so it is the identity. Without this, writing alone would take most of the 10-minute budget
+    of paper-scale collection. Tables with images still go through LeRobot's function.
+    """
+    original = dataset_writer.embed_images
+
+    def embed_images(dataset):
+        if any(isinstance(feature, datasets.Image) for feature in dataset.features.values()):
+            return original(dataset)
+        return dataset
+
+    dataset_writer.embed_images = embed_images
+    try:
+        yield
+    finally:
+        dataset_writer.embed_images = original
+
+
+def _move_into_place(work: Path, root: Path, staging: Path) -> None:
+    if root.exists():
+        previous = staging / "previous"
+        root.rename(previous)
+        try:
+            work.rename(root)
+        except OSError:
+            previous.rename(root)
+            raise
+    else:
+        work.rename(root)
+
+
+def write_dataset(
+    trajectories: Iterable[Trajectory],
+    root: Path,
+    repo_id: str,
+    object_name: str,
+    mode: str = "create",
+    on_episode: Callable[[Trajectory], None] | None = None,
+) -> WriteSummary:
+    """Write validated trajectories of one object to the LeRobotDataset at ``root``.
+
+    ``mode``: "create" (``root`` must not hold a dataset), "overwrite" or "append". Trajectories
+    with ``images`` add the ``observation.images.front`` video stream (LeRobot's encoder).
+    ``trajectories`` may be a generator (collection writes while workers simulate);
+    ``on_episode`` is called after each saved episode. Raises ValueError when nothing is written.
+    """
+    root = Path(root).resolve()
+    if mode not in ("create", "overwrite", "append"):
+        raise ValueError(f"mode must be create, overwrite or append, not {mode!r}")
+    exists = root.exists() and any(root.iterdir())
+    if exists and mode == "create":
+        raise DatasetExistsError(
+            f"{root} already exists; pass --overwrite to replace it or --append to add to it"
+        )
+    if mode == "append" and not is_dataset(root):
+        raise FileNotFoundError(f"{root}: no LeRobotDataset to append to")
+    if exists and not is_dataset(root) and mode == "overwrite":
+        raise DatasetExistsError(f"{root} exists and is not a LeRobotDataset; refusing to overwrite it")
+    task = task_string(object_name)
+    root.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.staging-", dir=root.parent))
+    work = staging / "dataset"
+    dataset = None
+    infos: dict[int, EpisodeInfo] = {}  # new episode index -> its metadata
+    frames = 0
+    try:
+        if mode == "append":
+            shutil.copytree(root, work)
+            dataset = LeRobotDataset.resume(repo_id, root=work)
+        with _skip_noop_image_embedding():
+            for traj in trajectories:
+                if traj.info.object != object_name:
+                    raise ValueError(
+                        f"{traj.info.source}: object '{traj.info.object}', dataset of '{object_name}'"
+                    )
+                camera_shape = None if traj.images is None else tuple(traj.images.shape[1:])
+                if dataset is None:
+                    dataset = LeRobotDataset.create(
+                        repo_id,
+                        FPS,
+                        dataset_features(camera_shape),
+                        root=work,
+                        robot_type=ROBOT_TYPE,
+                        use_videos=camera_shape is not None,
+                    )
+                elif not infos and mode == "append":
+                    check_appendable(work, camera_shape, object_name)
+                _save_episode(dataset, traj, task)
+                infos[dataset.meta.total_episodes - 1] = traj.info
+                frames += len(traj)
+                if on_episode is not None:
+                    on_episode(traj)
+            if not infos:
+                raise ValueError("no valid trajectory to write; nothing was written")
+            dataset.finalize()
+        _add_episode_columns(work, infos)
+        summary = WriteSummary(
+            root, len(infos), frames, dataset.meta.total_episodes, dataset.meta.total_frames
+        )
+        _move_into_place(work, root, staging)
+    except BaseException:
+        if dataset is not None:  # close LeRobot's writers now, not in __del__ after the cleanup
+            with contextlib.suppress(Exception):
+                dataset.finalize()
+        raise
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return summary
+
+
+def _save_episode(dataset: LeRobotDataset, traj: Trajectory, task: str) -> None:
+    states = traj.states.astype(np.float32)
+    actions = traj.actions.astype(np.float32)
+    for i in range(len(traj)):
+        frame = {OBS_STATE: states[i], ACTION: actions[i], "task": task}
+        if traj.images is not None:
+            frame[IMAGE_KEY] = traj.images[i]
+        dataset.add_frame(frame)
+    dataset.save_episode()
