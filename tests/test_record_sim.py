@@ -1,0 +1,155 @@
+"""LeRobot's own CLIs on the sim robot: lerobot-record with the pose-stream teleoperator fed by a
+scripted file, lerobot-replay of the recorded episode, lerobot-teleoperate."""
+
+import sys
+
+import numpy as np
+import pytest
+from lerobot.datasets import LeRobotDataset
+from lerobot.scripts import lerobot_record, lerobot_replay, lerobot_teleoperate
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+from lerobot_chopsticks.data.features import FPS, ROBOT_TYPE, dataset_features
+from lerobot_chopsticks.layout import ACTION_NAMES, POSE
+from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
+from lerobot_chopsticks.robots.chopsticks.config_chopsticks import ChopsticksRobotConfig
+from lerobot_chopsticks.teleoperators.pose_stream.protocol import encode_message
+
+SEED = 5
+REPO_ID = "local/chopsticks_teleop"
+# Noise and model error off: the sim is deterministic, so the replay differs from the recording
+# only by the float32 rounding of the stored actions and states.
+REPLAY_TOLERANCE = 1e-6  # m (positions), 1 (quaternion), rad (opening); measured: 3e-8
+
+
+@pytest.fixture(autouse=True)
+def _offline(monkeypatch):
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+
+
+def robot_args(tmp_path) -> list[str]:
+    return [
+        "--robot.type=chopsticks",
+        f"--robot.seed={SEED}",
+        "--robot.model_error=0",
+        "--robot.actuation_noise=0",
+        f"--robot.calibration_dir={tmp_path / 'calibration'}",
+    ]
+
+
+def run_cli(monkeypatch, module, args: list[str]):
+    monkeypatch.setattr(sys, "argv", [module.__name__, *args])
+    module.main()
+
+
+def scripted_pose_file(tmp_path, steps: int = 200):
+    """A tracker log: from the robot's start pose, the tips move 4 cm forward and 2 cm up."""
+    config = ChopsticksRobotConfig(
+        seed=SEED, model_error=0, actuation_noise=0, calibration_dir=tmp_path / "calibration"
+    )
+    with ChopsticksRobot(config) as robot:
+        obs = robot.get_observation()
+    start = np.array([obs[name] for name in ACTION_NAMES])
+    path = tmp_path / "tracker.jsonl"
+    with path.open("wb") as f:
+        for i in range(steps):
+            pose = start.copy()
+            pose[:3] += np.array([0.04, 0.0, 0.02]) * min(i / 100, 1.0)
+            f.write(encode_message(pose, seq=i) + b"\n")
+    return path
+
+
+@pytest.fixture
+def recorded(tmp_path, monkeypatch) -> LeRobotDataset:
+    root = tmp_path / "dataset"
+    args = [
+        *robot_args(tmp_path),
+        "--teleop.type=chopsticks_pose_stream",
+        "--teleop.source=file",
+        f"--teleop.path={scripted_pose_file(tmp_path)}",
+        f"--teleop.calibration_dir={tmp_path / 'calibration'}",
+        f"--dataset.repo_id={REPO_ID}",
+        f"--dataset.root={root}",
+        f"--dataset.fps={FPS}",
+        "--dataset.single_task=pick up the cube",
+        "--dataset.episode_time_s=0.3",
+        "--dataset.num_episodes=1",
+        "--dataset.reset_time_s=0",
+        "--dataset.push_to_hub=false",
+        "--dataset.no_stamp=true",
+        "--play_sounds=false",
+    ]
+    run_cli(monkeypatch, lerobot_record, args)
+    return LeRobotDataset(REPO_ID, root=root)
+
+
+def test_record_writes_the_collectors_features(recorded):
+    expected = dataset_features()
+    written = {key: recorded.meta.features[key] for key in expected}
+    for key, feature in expected.items():
+        assert written[key]["dtype"] == feature["dtype"]
+        assert tuple(written[key]["shape"]) == tuple(feature["shape"])
+        assert list(written[key]["names"]) == list(feature["names"])
+    assert (
+        not set(recorded.meta.features)
+        - set(expected)
+        - {
+            "timestamp",
+            "frame_index",
+            "episode_index",
+            "index",
+            "task_index",
+        }
+    )
+    assert recorded.meta.fps == FPS and recorded.meta.robot_type == ROBOT_TYPE
+    assert recorded.num_episodes == 1 and recorded.num_frames >= 5
+    # The robot followed the stream: the tips moved forward.
+    states = np.stack([np.asarray(s) for s in recorded.hf_dataset[OBS_STATE]])
+    assert states[-1, 0] > states[0, 0] + 1e-3
+
+
+def test_replay_reproduces_the_recorded_states(recorded, tmp_path, monkeypatch):
+    replayed = []
+    get_observation = ChopsticksRobot.get_observation
+
+    def spy(self):
+        obs = get_observation(self)
+        replayed.append([obs[name] for name in recorded.meta.features[OBS_STATE]["names"]])
+        return obs
+
+    monkeypatch.setattr(ChopsticksRobot, "get_observation", spy)
+    args = [
+        *robot_args(tmp_path),
+        f"--dataset.repo_id={REPO_ID}",
+        f"--dataset.root={recorded.root}",
+        "--dataset.episode=0",
+        "--play_sounds=false",
+    ]
+    run_cli(monkeypatch, lerobot_replay, args)
+    recorded_states = np.stack([np.asarray(s) for s in recorded.hf_dataset[OBS_STATE]])
+    replayed = np.array(replayed)
+    assert replayed.shape == recorded_states.shape
+    np.testing.assert_allclose(replayed, recorded_states, rtol=0, atol=REPLAY_TOLERANCE)
+    # Not trivially equal: the recorded actions moved the robot.
+    actions = np.stack([np.asarray(a) for a in recorded.hf_dataset[ACTION]])
+    assert np.ptp(actions[:, POSE][:, 0]) > 1e-3
+
+
+def test_teleoperate_runs(tmp_path, monkeypatch):
+    sent = []
+    send_action = ChopsticksRobot.send_action
+    monkeypatch.setattr(
+        ChopsticksRobot, "send_action", lambda self, a: sent.append(a) or send_action(self, a)
+    )
+    args = [
+        *robot_args(tmp_path),
+        "--teleop.type=chopsticks_pose_stream",
+        "--teleop.source=file",
+        f"--teleop.path={scripted_pose_file(tmp_path)}",
+        f"--teleop.calibration_dir={tmp_path / 'calibration'}",
+        f"--fps={FPS}",
+        "--teleop_time_s=0.2",
+    ]
+    run_cli(monkeypatch, lerobot_teleoperate, args)
+    assert len(sent) >= 5
+    assert sent[-1]["tip.x"] > sent[0]["tip.x"]
