@@ -1,0 +1,76 @@
+"""Behaviour cloning of the gymnasium experts, with or without the paper's state-noise injection."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+import torch
+from torch import nn
+
+from lerobot_chopsticks.noise import inject_state_noise
+from lerobot_chopsticks.policies.mlp import build_mlp
+
+
+@contextmanager
+def single_torch_thread() -> Iterator[None]:
+    """Run torch on one thread: for a 64 x 32 MLP, intra-op threads cost far more than they
+    save, and on a loaded 2-core machine they made training about 10x slower."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+class BCAgent:
+    """The trained MLP with the demo states' standardisation; maps (N, obs) -> (N, act) numpy."""
+
+    def __init__(self, net: nn.Module, mean: torch.Tensor, std: torch.Tensor):
+        self.net, self.mean, self.std = net.eval(), mean, std
+
+    @torch.no_grad()
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x = torch.as_tensor(obs, dtype=torch.float32)
+        return self.net((x - self.mean) / self.std).numpy().astype(np.float64)
+
+
+@single_torch_thread()
+def train_bc(
+    states: np.ndarray,
+    actions: np.ndarray,
+    seed: int,
+    eta: float,
+    steps: int,
+    fraction: float = 0.2,
+    batch_size: int = 256,
+    lr: float = 1e-3,
+) -> BCAgent:
+    """Fit ``build_mlp`` to (state, action) pairs by MSE with Adam.
+
+    With ``eta > 0`` a ``fraction`` of every batch has its states perturbed by
+    ``inject_state_noise`` (std = eta * per-dimension std of the demo states), labels kept.
+    ``seed`` fixes the initial weights and the sequence of batches; the noise has its own
+    generator, so agents with the same seed and different ``eta`` see identical batches from
+    identical weights and differ only by the noise (what pairs them in the t-test).
+    """
+    x = torch.as_tensor(states, dtype=torch.float32)
+    y = torch.as_tensor(actions, dtype=torch.float32)
+    sigma_hat = x.std(dim=0)
+    mean, scale = x.mean(dim=0), torch.where(sigma_hat > 1e-6, sigma_hat, torch.ones_like(sigma_hat))
+    with torch.random.fork_rng():  # seeded initial weights without touching the caller's RNG
+        torch.manual_seed(seed)
+        net = build_mlp(x.shape[1], y.shape[1])
+    optimizer = torch.optim.Adam(net.parameters(), lr=lr)
+    batches = torch.Generator().manual_seed(seed)
+    noise = torch.Generator().manual_seed(seed + 1_000_003)
+    for _ in range(steps):
+        idx = torch.randint(len(x), (batch_size,), generator=batches)
+        xb, _ = inject_state_noise(x[idx], sigma_hat, eta, fraction, generator=noise)
+        loss = nn.functional.mse_loss(net((xb - mean) / scale), y[idx])
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    return BCAgent(net, mean, scale)
