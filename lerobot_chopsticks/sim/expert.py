@@ -26,7 +26,10 @@ from lerobot_chopsticks.sim.scene import STICK_RADIUS, object_spec
 
 STICK_LENGTH = 0.2175  # m, hinge to tip, for the opening-to-aperture conversion
 LOOKAHEAD = 0.05  # s: how far ahead of the measured pose the target is put
+BOTTOM_GAP = 0.005  # m, between the object and the bottom stick before closing
+TOP_GAP = 0.006  # m, between the object and the open top stick
 SQUEEZE = 0.06  # rad: closing target below the contact angle, which sets the grip force
+SETTLE_STEPS = 15  # steps of closing before lifting
 
 
 @dataclass(frozen=True)
@@ -35,8 +38,8 @@ class Style:
 
     speed: float = 0.08  # m/s
     yaw_offset: float = 0.0  # rad, heading of the sticks relative to the direction base -> object
-    pitch: float = 0.75  # rad, downward tilt of the sticks
-    roll: float = 0.25  # rad, tilt of the opening plane
+    pitch: float = 0.65  # rad, downward tilt of the sticks
+    roll: float = 0.15  # rad, tilt of the opening plane
     approach_height: float = 0.04  # m above the grasp pose
     pause_steps: int = 0  # steps of stillness above the object before descending
 
@@ -45,8 +48,8 @@ class Style:
         return cls(
             speed=rng.uniform(0.06, 0.11),
             yaw_offset=rng.uniform(-0.25, 0.25),
-            pitch=rng.uniform(0.65, 0.85),
-            roll=rng.uniform(0.15, 0.35),
+            pitch=rng.uniform(0.55, 0.75),
+            roll=rng.uniform(0.05, 0.25),
             approach_height=rng.uniform(0.03, 0.05),
             pause_steps=int(rng.integers(0, 40)) if rng.random() < 0.5 else 0,
         )
@@ -68,16 +71,19 @@ class ScriptedExpert:
     def reset(self, seed: int | None = None) -> None:
         self.style = Style() if seed is None else Style.sample(np.random.default_rng(seed))
         self._paused = 0
+        self._closing = 0  # steps spent closing, so that the squeeze settles before lifting
         self.phase = "approach"
 
     # Geometry of the grasp, in the chopsticks frame (x along the stick, y towards the top stick).
     def _grasp_offsets(self) -> tuple[np.ndarray, float, float]:
         r = self.object.half_size
-        back = 0.6 * r + 0.002  # object centre this far behind the tips
-        lateral = r + STICK_RADIUS + 0.002  # and this far beside the bottom stick's axis
+        back = 0.3 * r + 0.0015  # object centre this far behind the tips
+        # Gaps of a few mm on both sides absorb the model error (a near-constant tip offset of
+        # 2-6 mm that the expert cannot see); closing then pushes the object onto the bottom stick.
+        lateral = r + STICK_RADIUS + BOTTOM_GAP  # object centre this far beside the bottom stick's axis
         reach = STICK_LENGTH - back
         contact = 2 * (r + STICK_RADIUS) / reach  # opening at which both sticks touch
-        opened = (2 * (r + STICK_RADIUS) + 0.008) / reach
+        opened = (2 * (r + STICK_RADIUS) + BOTTOM_GAP + TOP_GAP) / reach
         return np.array([-back, lateral, 0.0]), contact, opened
 
     def act(self, state: np.ndarray) -> np.ndarray:
@@ -100,15 +106,19 @@ class ScriptedExpert:
             and -0.002 < rel[1] < reach * opening + 0.002
             and abs(rel[2]) < self.object.half_size + 0.004
         )
-        at_grasp = np.linalg.norm(tip - grasp) < 0.002
+        # At the grasp, or stopped just above it (by the plate, when the tip is lower than believed).
+        at_grasp = np.linalg.norm((tip - grasp)[:2]) < 0.003 and tip[2] - grasp[2] < 0.004
         off_path = _distance_to_segment(tip, above, grasp)
 
-        if between and opening < contact + 0.02:
+        # Squeezed: the opening has come down to the object's width where it lies along the sticks.
+        squeezed = opening < 2 * (self.object.half_size + STICK_RADIUS) / reach + 0.01
+        if between and squeezed and (self.phase == "lift" or self._closing >= SETTLE_STEPS):
             self.phase = "lift"
             target, target_opening = grasp + np.array([0.0, 0.0, LIFT_HEIGHT + 0.03]), contact - SQUEEZE
             target[:2] = tip[:2]
         elif between and (at_grasp or opening < opened - 0.02):
             self.phase = "close"
+            self._closing += 1
             target, target_opening = grasp, contact - SQUEEZE
         elif np.linalg.norm(tip - above) < 0.003 or (self.phase in ("descend", "close") and off_path < 0.006):
             self.phase = "descend"
@@ -118,6 +128,7 @@ class ScriptedExpert:
             target, target_opening = grasp, opened
         else:
             self.phase = "approach"
+            self._closing = 0
             target, target_opening = above, opened
 
         step = s.speed * LOOKAHEAD
