@@ -152,4 +152,5 @@ def test_teleoperate_runs(tmp_path, monkeypatch):
     ]
     run_cli(monkeypatch, lerobot_teleoperate, args)
     assert len(sent) >= 5
-    assert sent[-1]["tip.x"] > sent[0]["tip.x"]
+    tip_x = ACTION_NAMES[0]
+    assert sent[-1][tip_x] > sent[0][tip_x]

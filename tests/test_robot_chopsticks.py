@@ -1,12 +1,14 @@
 """The ``chopsticks`` robot with the sim backend behaves like a LeRobot robot."""
 
+import re
+
 import numpy as np
 import pytest
 from lerobot.robots import make_robot_from_config
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
 from lerobot_chopsticks.data.features import CAMERA, action_hw_features, observation_hw_features
-from lerobot_chopsticks.layout import ACTION_NAMES, POSE, STATE_NAMES
+from lerobot_chopsticks.layout import ACTION_NAMES, OPENING, POSE, STATE_NAMES
 from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET, ChopsticksRobotConfig
 
@@ -102,13 +104,13 @@ def test_bad_actions_are_rejected_with_the_key_named(tmp_path):
     with make_robot(tmp_path) as robot:
         start = state(robot)
         action = pose_action(start[POSE])
-        del action["opening"]
-        with pytest.raises(ValueError, match=r"missing \['opening'\]"):
+        del action[ACTION_NAMES[OPENING]]
+        with pytest.raises(ValueError, match=re.escape(f"missing ['{ACTION_NAMES[OPENING]}']")):
             robot.send_action(action)
         with pytest.raises(ValueError, match=r"unknown \['gripper'\]"):
             robot.send_action({**pose_action(start[POSE]), "gripper": 1.0})
         with pytest.raises(ValueError, match="non-finite"):
-            robot.send_action({**pose_action(start[POSE]), "tip.x": float("nan")})
+            robot.send_action({**pose_action(start[POSE]), ACTION_NAMES[0]: float("nan")})
         np.testing.assert_array_equal(state(robot), start)
 
 

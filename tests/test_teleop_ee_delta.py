@@ -10,7 +10,7 @@ from lerobot.teleoperators import make_teleoperator_from_config
 from lerobot.teleoperators.utils import TeleopEvents
 
 from lerobot_chopsticks.data.features import action_hw_features, dataset_features
-from lerobot_chopsticks.layout import ACTION_NAMES, OPENING
+from lerobot_chopsticks.layout import ACTION_NAMES, OBJECT_NAMES, OPENING
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET
 from lerobot_chopsticks.sim.env import OPENING_RANGE, WORKSPACE_HIGH
 from lerobot_chopsticks.teleoperators.ee_delta.config_ee_delta import (
@@ -43,12 +43,12 @@ def pipeline(step: DeltaToPoseTarget) -> RobotProcessorPipeline:
 
 
 def test_pipeline_starts_at_the_observed_pose_and_integrates():
-    observation = dict(zip(ACTION_NAMES, START.tolist(), strict=True)) | {"object.x": 0.5}
+    observation = dict(zip(ACTION_NAMES, START.tolist(), strict=True)) | {OBJECT_NAMES[0]: 0.5}
     to_pose = pipeline(DeltaToPoseTarget(step_m=0.001, opening_step=0.01))
     first = to_pose((delta(x=1.0, gripper=2.0), observation))
     assert set(first) == set(ACTION_NAMES)
     np.testing.assert_allclose(pose(first), START + np.array([0.001, 0, 0, 0, 0, 0, 0, 0.01]))
-    moved = observation | {"tip.x": 0.3}  # later observations do not re-anchor the target
+    moved = observation | {ACTION_NAMES[0]: 0.3}  # later observations do not re-anchor the target
     second = to_pose((delta(y=-0.5, z=1.0, gripper=0.0), moved))
     np.testing.assert_allclose(pose(second), START + np.array([0.001, -0.0005, 0.001, 0, 0, 0, 0, 0.0]))
     to_pose.reset()
