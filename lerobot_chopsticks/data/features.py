@@ -4,13 +4,11 @@
 ``action_features`` into dataset features with ``hw_to_dataset_features``; collection and
 conversion call :func:`dataset_features`, which does exactly that with the names from
 ``layout.py``, so recorded, collected and converted data share one schema and can be mixed.
-Cheap to import (no ``datasets``, no MuJoCo).
+Cheap to import (robot configs import it): LeRobot's feature utilities, which pull in torch,
+are imported when :func:`dataset_features` runs.
 """
 
 from __future__ import annotations
-
-from lerobot.utils.constants import ACTION, OBS_STR
-from lerobot.utils.feature_utils import hw_to_dataset_features
 
 from lerobot_chopsticks.layout import ACTION_NAMES, STATE_NAMES
 
@@ -35,6 +33,9 @@ def action_hw_features() -> dict[str, type]:
 def dataset_features(camera_shape: tuple[int, int, int] | None = None, use_video: bool = True) -> dict:
     """``observation.state`` (11, float32, named), ``action`` (8, float32, named) and optionally
     ``observation.images.front`` (video, or image if ``use_video`` is false)."""
+    from lerobot.utils.constants import ACTION, OBS_STR
+    from lerobot.utils.feature_utils import hw_to_dataset_features
+
     return {
         **hw_to_dataset_features(action_hw_features(), ACTION, use_video),
         **hw_to_dataset_features(observation_hw_features(camera_shape), OBS_STR, use_video),

@@ -63,8 +63,8 @@ def _metadata(source: str, columns: Mapping[str, np.ndarray], default_id: str) -
         if name not in columns:
             continue
         column = np.atleast_1d(np.asarray(columns[name]))
-        if column.size == 0:
-            raise RawDataError(source, "metadata column is empty", field=name)
+        if column.size == 0:  # no rows: validation reports the empty trajectory
+            continue
         differs = column != column[0]
         if differs.any():
             row = int(np.argmax(differs))
