@@ -1,0 +1,43 @@
+"""Config of ``bc_knn_ensemble``: BC, or k-NN where the state is far from the demonstrations (paper Sec. II-C)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import PreTrainedConfig
+
+from lerobot_chopsticks.frames import FramePolicyConfig
+from lerobot_chopsticks.policies.knn.configuration_knn import KnnSettings
+from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import BCSettings
+
+
+@PreTrainedConfig.register_subclass("bc_knn_ensemble")
+@dataclass
+class BCKnnEnsembleConfig(FramePolicyConfig):
+    """The paper's ensemble; one ``lerobot-train`` run trains the BC part and indexes the k-NN part.
+
+    It follows the BC action iff the mean distance to the k nearest neighbours is below ``alpha``,
+    else the k-NN action. ``alpha = None`` (default): calibrated when the index is finalised (before
+    every checkpoint) as the ``alpha_quantile`` quantile of that mean distance over frames of a
+    random ``alpha_holdout_fraction`` of the indexed episodes, queried against the other episodes;
+    the value is saved in the checkpoint. A number fixes ``alpha`` (also at eval time, e.g.
+    ``--policy.alpha=0.2``). Defaults are the paper's agent: object frame, BC with noise.
+    """
+
+    frame: str = "object"
+    bc: BCSettings = field(default_factory=lambda: BCSettings(noise_eta=0.1))
+    knn: KnnSettings = field(default_factory=lambda: KnnSettings(object_weight=1.0))
+    alpha: float | None = None
+    alpha_quantile: float = 0.95
+    alpha_holdout_fraction: float = 0.1
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.bc.check_bc_settings()
+        self.knn.check_knn_settings()
+        if self.alpha is not None and self.alpha < 0:
+            raise ValueError(f"alpha must be >= 0 or None (calibrate), got {self.alpha}")
+        if not 0.0 < self.alpha_quantile <= 1.0:
+            raise ValueError(f"alpha_quantile must be in (0, 1], got {self.alpha_quantile}")
+        if not 0.0 < self.alpha_holdout_fraction < 1.0:
+            raise ValueError(f"alpha_holdout_fraction must be in (0, 1), got {self.alpha_holdout_fraction}")

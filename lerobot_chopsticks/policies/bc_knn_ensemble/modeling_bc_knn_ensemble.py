@@ -1,0 +1,173 @@
+"""``bc_knn_ensemble``: the paper's "decision tree" between BC and k-NN (Sec. II-C, Appendix B).
+
+Its BC part is ``noise_bc``'s network, loss and noise injection, its k-NN part ``knn``'s index,
+features and vote (imported, not copied). One ``lerobot-train`` run builds it: every step trains the
+BC network on the batch (with noise) and indexes the batch's frames it has not seen (so the run
+needs at least one epoch); before every checkpoint the index is finalised and ``alpha`` calibrated
+on it (unless fixed).
+
+At inference it counts, per episode and environment, the steps on which it followed the k-NN and
+how often it switched from BC to k-NN: :meth:`BCKnnEnsemblePolicy.episode_report` gives the counts
+of the running episode; ``reset()`` (called by lerobot-eval before each rollout) logs them and
+appends them to ``episode_reports``.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_STATE
+from torch import Tensor
+
+from lerobot_chopsticks.frames import frame_state_stats
+from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble import BCKnnEnsembleConfig
+from lerobot_chopsticks.policies.knn.modeling_knn import (
+    EPISODE_INDEX_KEY,
+    FRAME_INDEX_KEY,
+    KnnIndex,
+    StateHistory,
+    pose_features,
+)
+from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import (
+    BCNetwork,
+    bc_loss,
+    noise_dims_mask,
+    pose_loss,
+)
+
+logger = logging.getLogger(__name__)
+
+CALIBRATION_QUERIES = 5000  # held-out frames whose neighbour distances calibrate alpha
+
+
+class BCKnnEnsemblePolicy(PreTrainedPolicy):
+    """BC where the state is close to the demonstrations, k-NN where it has drifted away."""
+
+    config_class = BCKnnEnsembleConfig
+    name = "bc_knn_ensemble"
+
+    def __init__(self, config: BCKnnEnsembleConfig, dataset_meta: Any = None, **kwargs: Any):
+        """``dataset_meta`` (given by ``make_policy`` in training) provides the BC's state statistics."""
+        super().__init__(config)
+        config.validate_features()
+        self.network = BCNetwork(config.bc.hidden_dims)
+        self.register_buffer("noise_dims", noise_dims_mask(config.bc.noise_dims), persistent=False)
+        self.index = KnnIndex(config.knn)
+        self.register_buffer("calibrated_alpha", torch.tensor(float("nan")))
+        self.history = StateHistory(config.knn.n_history)
+        self.episode_reports: list[dict[str, float]] = []
+        self._steps = 0
+        self._knn_steps: Tensor | None = None
+        self._switches: Tensor | None = None
+        self._used_knn: Tensor | None = None
+        if dataset_meta is not None:
+            self.network.set_state_stats(frame_state_stats(dataset_meta, config.frame))
+
+    def get_optim_params(self) -> Any:
+        return self.network.parameters()
+
+    def prepare(self) -> None:
+        """Finalise the index and, if it changed and ``alpha`` is not fixed, calibrate ``alpha`` on it."""
+        changed = self.index.finalize()
+        if self.config.alpha is None and (changed or not torch.isfinite(self.calibrated_alpha)):
+            distances = self.index.held_out_distances(
+                self.config.knn.k, self.config.alpha_holdout_fraction, CALIBRATION_QUERIES
+            )
+            self.calibrated_alpha.fill_(float(np.quantile(distances, self.config.alpha_quantile)))
+            logger.info(
+                "bc_knn_ensemble: alpha = %.4g, the %.3g quantile of %d held-out frames' mean k-NN distance",
+                self.calibrated_alpha.item(),
+                self.config.alpha_quantile,
+                distances.size,
+            )
+
+    @property
+    def alpha(self) -> float:
+        """The threshold in use: the config's, else the calibrated one."""
+        return self.config.alpha if self.config.alpha is not None else float(self.calibrated_alpha)
+
+    def act(self, history: Tensor) -> tuple[Tensor, Tensor]:
+        """Actions (B, 8) and whether each came from the k-NN (B,), for histories (B, n_history, 11)."""
+        dist, rows = self.index.query(pose_features(history, self.config.knn), self.config.knn.k)
+        use_knn = dist.mean(-1) >= self.alpha
+        bc_action = self.network(history[:, -1])
+        return torch.where(use_knn.unsqueeze(-1), self.index.vote(dist, rows), bc_action), use_knn
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
+        """Training mode: index the batch and return the BC loss with noise. Eval mode: the pose
+        loss of the ensemble's actions and the fraction of them from the k-NN."""
+        history = batch[OBS_STATE]
+        bc = self.config.bc
+        if self.training:
+            self.index.add(history, batch[ACTION], batch[FRAME_INDEX_KEY], batch[EPISODE_INDEX_KEY])
+            return bc_loss(self.network, bc, self.noise_dims, history[:, -1], batch[ACTION], add_noise=True)
+        self.prepare()
+        self.network.check_state_stats()
+        action, use_knn = self.act(history)
+        loss, parts = pose_loss(
+            action, batch[ACTION], bc.position_weight, bc.rotation_weight, bc.opening_weight
+        )
+        return loss, {**parts, "knn_fraction": use_knn.float().mean().item()}
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
+        return self.select_action(batch).unsqueeze(1)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
+        self.prepare()
+        self.network.check_state_stats()
+        action, use_knn = self.act(self.history.push(batch[OBS_STATE]))
+        self._count(use_knn.cpu())
+        return action
+
+    def _count(self, use_knn: Tensor) -> None:
+        if self._knn_steps is None:
+            self._knn_steps = torch.zeros(use_knn.shape[0], dtype=torch.long)
+            self._switches = torch.zeros_like(self._knn_steps)
+            self._used_knn = torch.zeros_like(use_knn)
+        self._knn_steps += use_knn
+        self._switches += use_knn & ~self._used_knn
+        self._used_knn = use_knn
+        self._steps += 1
+
+    def episode_report(self) -> list[dict[str, float]]:
+        """Per environment of the running episode: steps, k-NN steps, their fraction, BC->k-NN switches.
+
+        With batched environments every environment counts until the whole batch is done.
+        """
+        if self._knn_steps is None:
+            return []
+        return [
+            {
+                "steps": self._steps,
+                "knn_steps": int(knn),
+                "knn_fraction": int(knn) / self._steps,
+                "switches_to_knn": int(switches),
+            }
+            for knn, switches in zip(self._knn_steps, self._switches, strict=True)
+        ]
+
+    def reset(self) -> None:
+        for env, report in enumerate(self.episode_report()):
+            logger.info(
+                "bc_knn_ensemble episode (env %d): k-NN on %d of %d steps (%.1f%%), %d switches BC -> k-NN",
+                env,
+                report["knn_steps"],
+                report["steps"],
+                100 * report["knn_fraction"],
+                report["switches_to_knn"],
+            )
+            self.episode_reports.append(report)
+        self.history.reset()
+        self._steps = 0
+        self._knn_steps = self._switches = self._used_knn = None
+
+    def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
+        self.prepare()
+        super()._save_pretrained(save_directory, state_dict=state_dict)

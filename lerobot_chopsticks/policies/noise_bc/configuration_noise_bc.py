@@ -1,0 +1,64 @@
+"""Config of ``noise_bc``: behaviour cloning with state-noise injection (paper Sec. II-B, Appendix B)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import PreTrainedConfig
+
+from lerobot_chopsticks.frames import FramePolicyConfig
+from lerobot_chopsticks.layout import STATE_NAMES
+
+
+@dataclass
+class BCSettings:
+    """The BC network, its loss and its noise injection (shared with ``bc_knn_ensemble``).
+
+    Loss = ``position_weight`` * squared tip-position error (m^2) + ``rotation_weight`` * rotation
+    difference (1 - <q_pred, q>^2 = sin^2(angle / 2), sign-invariant) + ``opening_weight`` * squared
+    opening error (rad^2). The defaults weigh 1 mm of position error about like 1 degree of rotation
+    or of opening error.
+
+    Noise: in every training batch a fraction ``noise_fraction`` of the samples get their state
+    replaced by ``state + eps``, ``eps ~ N(0, diag(noise_eta * sigma_hat))`` (std per dimension,
+    ``sigma_hat`` = std of the training states in the policy's frame), labels unchanged;
+    ``noise_eta = 0`` is plain BC. ``noise_dims``: names of the state dimensions that get noise
+    (layout.STATE_NAMES; default all).
+    """
+
+    hidden_dims: list[int] = field(default_factory=lambda: [64, 32])
+    position_weight: float = 100.0
+    rotation_weight: float = 1.0
+    opening_weight: float = 0.25
+    noise_eta: float = 0.0
+    noise_fraction: float = 0.2
+    noise_dims: list[str] | None = None
+
+    def check_bc_settings(self) -> None:
+        if not self.hidden_dims or any(h <= 0 for h in self.hidden_dims):
+            raise ValueError(f"hidden_dims must be positive widths, got {self.hidden_dims}")
+        weights = {
+            "position_weight": self.position_weight,
+            "rotation_weight": self.rotation_weight,
+            "opening_weight": self.opening_weight,
+        }
+        for name, value in weights.items():
+            if value < 0:
+                raise ValueError(f"{name} must be >= 0, got {value}")
+        if self.noise_eta < 0:
+            raise ValueError(f"noise_eta must be >= 0, got {self.noise_eta}")
+        if not 0.0 <= self.noise_fraction <= 1.0:
+            raise ValueError(f"noise_fraction must be in [0, 1], got {self.noise_fraction}")
+        unknown = sorted(set(self.noise_dims or ()) - set(STATE_NAMES))
+        if unknown:
+            raise ValueError(f"noise_dims: unknown state dimensions {unknown}; known: {list(STATE_NAMES)}")
+
+
+@PreTrainedConfig.register_subclass("noise_bc")
+@dataclass
+class NoiseBCConfig(FramePolicyConfig, BCSettings):
+    """A 64 x 32 ReLU network from the 11-D state to the 8-D target pose; see :class:`BCSettings`."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.check_bc_settings()

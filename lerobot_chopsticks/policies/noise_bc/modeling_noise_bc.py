@@ -1,0 +1,139 @@
+"""``noise_bc``: an MLP from the state to the target pose, trained with synthetic corrective labels.
+
+The network normalises its input itself with the mean / std of the training states in the policy's
+frame (buffers, saved with the weights): the rotation loss needs the raw unit quaternions of the
+action, the noise's scale is that same std, and the ensemble feeds the raw state to its k-NN too.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_STATE
+from torch import Tensor, nn
+from torch.nn.functional import normalize
+
+from lerobot_chopsticks.frames import frame_state_stats
+from lerobot_chopsticks.layout import ACTION_DIM, OPENING, POS, QUAT, STATE_DIM, STATE_NAMES
+from lerobot_chopsticks.noise import inject_state_noise
+from lerobot_chopsticks.policies.mlp import build_mlp
+from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import BCSettings, NoiseBCConfig
+
+MIN_STD = 1e-6  # state dimensions with less spread than this are centred but not scaled
+
+
+def rotation_difference(q1: Tensor, q2: Tensor) -> Tensor:
+    """1 - <q1, q2>^2 = sin^2(angle / 2) between quaternions (..., 4), normalised first; q ~ -q."""
+    dot = (normalize(q1, dim=-1) * normalize(q2, dim=-1)).sum(-1)
+    return 1.0 - dot.square()
+
+
+def pose_loss(
+    pred: Tensor, target: Tensor, position_weight: float, rotation_weight: float, opening_weight: float
+) -> tuple[Tensor, dict[str, float]]:
+    """The weighted BC loss over a batch of poses (B, 8) and its three parts (for logging)."""
+    position = (pred[:, POS] - target[:, POS]).square().sum(-1).mean()
+    rotation = rotation_difference(pred[:, QUAT], target[:, QUAT]).mean()
+    opening = (pred[:, OPENING] - target[:, OPENING]).square().mean()
+    loss = position_weight * position + rotation_weight * rotation + opening_weight * opening
+    parts = {"position_mse": position.item(), "rotation_diff": rotation.item(), "opening_mse": opening.item()}
+    return loss, parts
+
+
+def noise_dims_mask(names: list[str] | None) -> Tensor:
+    """(11,) bool: which state dimensions get noise (None = all)."""
+    if names is None:
+        return torch.ones(STATE_DIM, dtype=torch.bool)
+    return torch.tensor([name in names for name in STATE_NAMES])
+
+
+class BCNetwork(nn.Module):
+    """State (B, 11) in the policy's frame -> normalised -> MLP -> pose (B, 8) with a unit quaternion."""
+
+    def __init__(self, hidden_dims: list[int]):
+        super().__init__()
+        # NaN until set from a dataset or loaded from a checkpoint (checked before use).
+        self.register_buffer("state_mean", torch.full((STATE_DIM,), float("nan")))
+        self.register_buffer("state_std", torch.full((STATE_DIM,), float("nan")))
+        self.mlp = build_mlp(STATE_DIM, ACTION_DIM, hidden_dims)
+
+    def set_state_stats(self, stats: dict[str, np.ndarray]) -> None:
+        self.state_mean.copy_(torch.as_tensor(stats["mean"], dtype=torch.float32))
+        self.state_std.copy_(torch.as_tensor(stats["std"], dtype=torch.float32))
+
+    def check_state_stats(self) -> None:
+        if not (torch.isfinite(self.state_mean).all() and torch.isfinite(self.state_std).all()):
+            raise RuntimeError(
+                "the BC network has no state statistics: build the policy from a dataset "
+                "(make_policy(cfg, ds_meta=...)) or load a trained checkpoint (from_pretrained)"
+            )
+
+    def forward(self, state: Tensor) -> Tensor:
+        scale = torch.where(self.state_std > MIN_STD, self.state_std, torch.ones_like(self.state_std))
+        out = self.mlp((state - self.state_mean) / scale)
+        quat = normalize(out[:, QUAT], dim=-1)
+        return torch.cat([out[:, POS], quat, out[:, OPENING : OPENING + 1]], dim=-1)
+
+
+def bc_loss(
+    network: BCNetwork,
+    settings: BCSettings,
+    noise_dims: Tensor,
+    state: Tensor,
+    action: Tensor,
+    add_noise: bool,
+) -> tuple[Tensor, dict[str, float]]:
+    """The BC loss of a batch, with the paper's noise injection on the states if ``add_noise``."""
+    network.check_state_stats()
+    if add_noise:
+        state, _ = inject_state_noise(
+            state, network.state_std, settings.noise_eta, settings.noise_fraction, dims=noise_dims
+        )
+    return pose_loss(
+        network(state), action, settings.position_weight, settings.rotation_weight, settings.opening_weight
+    )
+
+
+class NoiseBCPolicy(PreTrainedPolicy):
+    """Behaviour cloning with noise injection; ``noise_eta = 0`` is plain BC."""
+
+    config_class = NoiseBCConfig
+    name = "noise_bc"
+
+    def __init__(self, config: NoiseBCConfig, dataset_meta: Any = None, **kwargs: Any):
+        """``dataset_meta`` (given by ``make_policy`` in training) provides the state statistics."""
+        super().__init__(config)
+        config.validate_features()
+        self.network = BCNetwork(config.hidden_dims)
+        self.register_buffer("noise_dims", noise_dims_mask(config.noise_dims), persistent=False)
+        if dataset_meta is not None:
+            self.network.set_state_stats(frame_state_stats(dataset_meta, config.frame))
+
+    def get_optim_params(self) -> Any:
+        return self.parameters()
+
+    def reset(self) -> None:
+        """Stateless between steps."""
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
+        """BC loss; noise only in training mode (the eval-mode loss is that of the clean states)."""
+        return bc_loss(
+            self.network,
+            self.config,
+            self.noise_dims,
+            batch[OBS_STATE],
+            batch[ACTION],
+            add_noise=self.training,
+        )
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
+        return self.select_action(batch).unsqueeze(1)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
+        self.network.check_state_stats()
+        return self.network(batch[OBS_STATE])
