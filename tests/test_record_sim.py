@@ -1,16 +1,19 @@
 """LeRobot's own CLIs on the sim robot: lerobot-record with the pose-stream teleoperator fed by a
-scripted file, lerobot-replay of the recorded episode, lerobot-teleoperate."""
+scripted file, lerobot-replay of the recorded episode, lerobot-teleoperate, and lerobot-rollout of
+a policy trained (briefly) on the recording."""
 
 import sys
 
 import numpy as np
 import pytest
+import torch
 from lerobot.datasets import LeRobotDataset
-from lerobot.scripts import lerobot_record, lerobot_replay, lerobot_teleoperate
+from lerobot.policies import make_policy, make_policy_config, make_pre_post_processors
+from lerobot.scripts import lerobot_record, lerobot_replay, lerobot_rollout, lerobot_teleoperate
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_chopsticks.data.features import FPS, ROBOT_TYPE, dataset_features
-from lerobot_chopsticks.layout import ACTION_NAMES, POSE
+from lerobot_chopsticks.layout import ACTION_NAMES, POSE, STATE_NAMES
 from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import ChopsticksRobotConfig
 from lerobot_chopsticks.teleoperators.pose_stream.protocol import encode_message
@@ -154,3 +157,55 @@ def test_teleoperate_runs(tmp_path, monkeypatch):
     assert len(sent) >= 5
     tip_x = ACTION_NAMES[0]
     assert sent[-1][tip_x] > sent[0][tip_x]
+
+
+def train_briefly(dataset: LeRobotDataset, out_dir, steps: int = 3):
+    """A noise_bc policy fitted for a few steps on ``dataset``, saved the way lerobot-train saves it."""
+    torch.manual_seed(0)
+    config = make_policy_config("noise_bc", device="cpu", push_to_hub=False)
+    policy = make_policy(config, ds_meta=dataset.meta)
+    preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=dataset.meta.stats)
+    batch = preprocessor(next(iter(torch.utils.data.DataLoader(dataset, batch_size=len(dataset)))))
+    optimizer = torch.optim.Adam(policy.parameters(), lr=1e-3)
+    policy.train()
+    for _ in range(steps):
+        loss, _ = policy.forward(batch)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    for part in (policy, preprocessor, postprocessor):
+        part.save_pretrained(out_dir)
+    return out_dir
+
+
+# LeRobot 0.6.1's rollout (rollout/context.py) passes only the robot features whose names end in
+# ".pos" or ".vel" to the policy; with other names the policy gets no observation.state.
+ROLLOUT_NAMES_SUPPORTED = all(name.endswith((".pos", ".vel")) for name in STATE_NAMES)
+
+
+@pytest.mark.xfail(
+    not ROLLOUT_NAMES_SUPPORTED,
+    reason="lerobot-rollout 0.6.1 drops state/action features not named '*.pos'/'*.vel'",
+    raises=ValueError,
+    strict=True,
+)
+def test_rollout_runs_a_trained_policy_on_the_sim_robot(recorded, tmp_path, monkeypatch):
+    policy_dir = train_briefly(recorded, tmp_path / "policy")
+    sent = []
+    send_action = ChopsticksRobot.send_action
+    monkeypatch.setattr(
+        ChopsticksRobot, "send_action", lambda self, a: sent.append(a) or send_action(self, a)
+    )
+    args = [
+        *robot_args(tmp_path),
+        "--strategy.type=base",
+        f"--policy.path={policy_dir}",
+        f"--fps={FPS}",
+        "--duration=0.2",
+        "--return_to_initial_position=false",
+        "--play_sounds=false",
+    ]
+    run_cli(monkeypatch, lerobot_rollout, args)
+    assert len(sent) >= 5
+    assert all(set(action) == set(ACTION_NAMES) for action in sent)
+    assert np.isfinite([list(action.values()) for action in sent]).all()

@@ -8,7 +8,7 @@ from lerobot.robots import make_robot_from_config
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
 from lerobot_chopsticks.data.features import CAMERA, action_hw_features, observation_hw_features
-from lerobot_chopsticks.layout import ACTION_NAMES, OPENING, POSE, STATE_NAMES
+from lerobot_chopsticks.layout import ACTION_NAMES, OBJECT, OPENING, POSE, STATE_NAMES
 from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET, ChopsticksRobotConfig
 
@@ -111,7 +111,12 @@ def test_bad_actions_are_rejected_with_the_key_named(tmp_path):
             robot.send_action({**pose_action(start[POSE]), "gripper": 1.0})
         with pytest.raises(ValueError, match="non-finite"):
             robot.send_action({**pose_action(start[POSE]), ACTION_NAMES[0]: float("nan")})
-        np.testing.assert_array_equal(state(robot), start)
+        np.testing.assert_array_equal(state(robot), start)  # nothing moved
+        # An observation sent back as an action (LeRobot's return-to-start) is a pose target;
+        # the object position in it is ignored.
+        sent = robot.send_action(dict(zip(STATE_NAMES, (start + 0.01).tolist(), strict=True)))
+        assert sent == pose_action(start[POSE] + 0.01)
+        np.testing.assert_allclose(state(robot)[OBJECT], start[OBJECT], atol=1e-4)
 
 
 def test_config_validation():

@@ -120,11 +120,14 @@ class ChopsticksRobot(Robot):
         return dict(zip(ACTION_NAMES, target.tolist(), strict=True))
 
     def _target_from(self, action: RobotAction) -> np.ndarray:
-        unknown = set(action) - set(ACTION_NAMES) - {SCENE_RESET}
+        # Observed-only values (the object position) are ignored: LeRobot's rollout sends an
+        # observation back as the action to return the robot to its start pose.
+        unknown = set(action) - set(self.observation_features) - {SCENE_RESET}
         missing = [name for name in ACTION_NAMES if name not in action]
         if unknown or missing:
             raise ValueError(
-                f"{self}: action must have the keys {list(ACTION_NAMES)} (optionally {SCENE_RESET!r}); "
+                f"{self}: action must have the keys {list(ACTION_NAMES)} (optionally {SCENE_RESET!r}, "
+                "and observed values, which are ignored); "
                 f"missing {missing}, unknown {sorted(unknown)}"
             )
         return np.array([float(action[name]) for name in ACTION_NAMES])  # the env rejects non-finite values
