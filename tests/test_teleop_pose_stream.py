@@ -10,7 +10,8 @@ from lerobot.teleoperators import make_teleoperator_from_config
 from lerobot.utils.errors import DeviceNotConnectedError
 
 from lerobot_chopsticks.layout import ACTION_NAMES
-from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET
+from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
+from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET, ChopsticksRobotConfig
 from lerobot_chopsticks.teleoperators.pose_stream.config_pose_stream import PoseStreamTeleopConfig
 from lerobot_chopsticks.teleoperators.pose_stream.pose_stream import PoseStreamTeleop
 from lerobot_chopsticks.teleoperators.pose_stream.protocol import (
@@ -172,3 +173,20 @@ def test_udp_without_a_sender_times_out(tmp_path):
     with pytest.raises(TimeoutError, match="udp source"):
         teleop.get_action()
     teleop.disconnect()
+
+
+def test_a_malformed_message_does_not_move_the_robot(tmp_path):
+    def final_state(lines):
+        teleop = _file_teleop(tmp_path, lines)
+        config = ChopsticksRobotConfig(calibration_dir=tmp_path, seed=2, model_error=0, actuation_noise=0)
+        with ChopsticksRobot(config) as robot:
+            teleop.connect()
+            for _ in lines:
+                robot.send_action(teleop.get_action())
+            teleop.disconnect()
+            return robot.get_observation()
+
+    good = encode_message(POSE)
+    bad = [b'{"pose": [0.4, 0, 0.1, 1, 0, 0, 0, -Infinity]}', b'{"pose": [9, 9, 9]}']
+    assert final_state([good, *bad]) == final_state([good, good, good])
+    assert final_state([good, *bad]) != final_state([good, encode_message(OTHER), encode_message(OTHER)])
