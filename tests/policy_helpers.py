@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import torch
 from lerobot.datasets import LeRobotDataset
 from scipy.spatial.transform import Rotation
 
@@ -72,3 +73,20 @@ def make_dataset(root: Path, n_episodes: int = 4, length: int = 60, seed: int = 
         dataset.save_episode()
     dataset.finalize()
     return LeRobotDataset("test/chopsticks_synthetic", root=root)
+
+
+def train_one_epoch(
+    policy, preprocessor, dataset: LeRobotDataset, batch_size: int = 64, optimizer=None
+) -> None:
+    """Training-mode forward passes over one shuffled epoch, like lerobot-train's loop (optimizer optional)."""
+    policy.train()
+    loader = torch.utils.data.DataLoader(
+        dataset, batch_size=batch_size, shuffle=True, generator=torch.Generator().manual_seed(0)
+    )
+    for batch in loader:
+        loss, _ = policy.forward(preprocessor(batch))
+        if optimizer is not None:
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    policy.eval()

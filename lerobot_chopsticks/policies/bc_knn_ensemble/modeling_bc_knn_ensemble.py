@@ -37,7 +37,6 @@ from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import (
     BCNetwork,
     bc_loss,
     noise_dims_mask,
-    pose_loss,
 )
 
 logger = logging.getLogger(__name__)
@@ -99,20 +98,15 @@ class BCKnnEnsemblePolicy(PreTrainedPolicy):
         return torch.where(use_knn.unsqueeze(-1), self.index.vote(dist, rows), bc_action), use_knn
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
-        """Training mode: index the batch and return the BC loss with noise. Eval mode: the pose
-        loss of the ensemble's actions and the fraction of them from the k-NN."""
-        history = batch[OBS_STATE]
-        bc = self.config.bc
+        """The BC loss (with noise in training mode); in training mode it also indexes the batch.
+
+        The eval-mode (held-out) loss is the BC part's alone: the k-NN part's input history comes
+        from the index, which holds no held-out frames.
+        """
+        state, action = batch[OBS_STATE], batch[ACTION]
         if self.training:
-            self.index.add(history, batch[ACTION], batch[FRAME_INDEX_KEY], batch[EPISODE_INDEX_KEY])
-            return bc_loss(self.network, bc, self.noise_dims, history[:, -1], batch[ACTION], add_noise=True)
-        self.prepare()
-        self.network.check_state_stats()
-        action, use_knn = self.act(history)
-        loss, parts = pose_loss(
-            action, batch[ACTION], bc.position_weight, bc.rotation_weight, bc.opening_weight
-        )
-        return loss, {**parts, "knn_fraction": use_knn.float().mean().item()}
+            self.index.add(state, action, batch[FRAME_INDEX_KEY], batch[EPISODE_INDEX_KEY])
+        return bc_loss(self.network, self.config.bc, self.noise_dims, state, action, add_noise=self.training)
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:

@@ -1,0 +1,131 @@
+"""bc_knn_ensemble: the switch at alpha, alpha's calibration, per-episode reports, save/load."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+import torch
+from lerobot.policies.factory import make_policy, make_pre_post_processors
+from lerobot.utils.constants import OBS_STATE
+from policy_helpers import make_dataset, train_one_epoch
+
+from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble import BCKnnEnsembleConfig
+from lerobot_chopsticks.policies.bc_knn_ensemble.modeling_bc_knn_ensemble import (
+    CALIBRATION_QUERIES,
+    BCKnnEnsemblePolicy,
+)
+from lerobot_chopsticks.policies.knn.modeling_knn import pose_features
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    return make_dataset(tmp_path_factory.mktemp("ensemble") / "ds", n_episodes=5, length=40)
+
+
+@pytest.fixture(scope="module")
+def trained(dataset):
+    """An ensemble after one epoch of lerobot-train-like steps (BC updates + indexing)."""
+    torch.manual_seed(0)
+    cfg = BCKnnEnsembleConfig(device="cpu")
+    policy = make_policy(cfg, ds_meta=dataset.meta)
+    pre, post = make_pre_post_processors(cfg)
+    train_one_epoch(
+        policy, pre, dataset, batch_size=32, optimizer=torch.optim.Adam(policy.get_optim_params())
+    )
+    return policy, pre, post
+
+
+def noisy_states(dataset, n: int = 30) -> list[torch.Tensor]:
+    generator = torch.Generator().manual_seed(3)
+    return [dataset[i][OBS_STATE] + 0.01 * torch.randn(11, generator=generator) for i in range(n)]
+
+
+def test_switches_to_knn_exactly_at_alpha(trained, dataset):
+    policy, pre, _ = trained
+    policy.prepare()
+    state = pre({OBS_STATE: noisy_states(dataset)[5]})[OBS_STATE]
+    history = state[:, None].expand(1, policy.config.knn.n_history, 11)
+    dist, rows = policy.index.query(pose_features(history, policy.config.knn), policy.config.knn.k)
+    mean = np.float32(dist.mean())
+    knn_action, bc_action = policy.index.vote(dist, rows), policy.network(state)
+    assert not torch.allclose(knn_action, bc_action)
+    try:
+        policy.config.alpha = float(mean)  # not below alpha: k-NN
+        action, used = policy.act(history)
+        assert used.item() and torch.equal(action, knn_action)
+        policy.config.alpha = float(np.nextafter(mean, np.float32(np.inf)))  # just below: BC
+        action, used = policy.act(history)
+        assert not used.item() and torch.equal(action, bc_action)
+    finally:
+        policy.config.alpha = None
+
+
+def test_alpha_is_calibrated_on_held_out_episodes_and_saved(trained, tmp_path):
+    policy, pre, post = trained
+    policy.prepare()
+    distances = policy.index.held_out_distances(
+        policy.config.knn.k, policy.config.alpha_holdout_fraction, CALIBRATION_QUERIES
+    )
+    assert 0 < len(distances) < len(policy.index)
+    assert policy.alpha == pytest.approx(np.quantile(distances, policy.config.alpha_quantile), rel=1e-6)
+    for saved in (policy, pre, post):
+        saved.save_pretrained(tmp_path)
+    loaded = BCKnnEnsemblePolicy.from_pretrained(tmp_path)
+    assert loaded.config.alpha is None and loaded.alpha == policy.alpha
+
+
+def test_save_then_load_gives_identical_actions(trained, dataset, tmp_path):
+    policy, pre, post = trained
+    for saved in (policy, pre, post):
+        saved.save_pretrained(tmp_path)
+    loaded = BCKnnEnsemblePolicy.from_pretrained(tmp_path)
+    pre2, post2 = make_pre_post_processors(loaded.config, pretrained_path=str(tmp_path))
+    policy.reset()
+    loaded.reset()
+    for state in noisy_states(dataset, 10):
+        expected = post(policy.select_action(pre({OBS_STATE: state})))
+        torch.testing.assert_close(
+            post2(loaded.select_action(pre2({OBS_STATE: state}))), expected, rtol=0, atol=0
+        )
+
+
+def test_reports_per_episode_how_often_it_used_knn(trained, dataset, caplog):
+    policy, pre, _ = trained
+    policy.reset()
+    policy.episode_reports.clear()
+    states = noisy_states(dataset)
+    distances = []
+    for state in states:  # the threshold in the middle of this episode's distances: both branches
+        history = policy.history.push(pre({OBS_STATE: state})[OBS_STATE])
+        distances.append(
+            policy.index.query(pose_features(history, policy.config.knn), policy.config.knn.k)[0].mean()
+        )
+    policy.reset()
+    policy.config.alpha = float(np.median(distances))
+    try:
+        for state in states:
+            policy.select_action(pre({OBS_STATE: state}))
+        used = [d >= policy.alpha for d in distances]
+        expected = {
+            "steps": len(states),
+            "knn_steps": sum(used),
+            "knn_fraction": sum(used) / len(states),
+            "switches_to_knn": sum(u and not p for u, p in zip(used, [False, *used[:-1]], strict=True)),
+        }
+        assert policy.episode_report() == [expected]
+        with caplog.at_level(logging.INFO):
+            policy.reset()
+        assert policy.episode_reports == [expected]
+        assert f"k-NN on {expected['knn_steps']} of {len(states)} steps" in caplog.text
+        assert policy.episode_report() == []
+    finally:
+        policy.config.alpha = None
+
+
+def test_alpha_and_calibration_settings_are_checked():
+    with pytest.raises(ValueError, match="alpha_quantile"):
+        BCKnnEnsembleConfig(alpha_quantile=0.0)
+    with pytest.raises(ValueError, match="alpha"):
+        BCKnnEnsembleConfig(alpha=-1.0)
