@@ -10,10 +10,9 @@ network, no network access, no files written):
 import gymnasium as gym
 
 from lerobot_chopsticks import envs, policies, robots, teleoperators  # noqa: F401  (registration)
+from lerobot_chopsticks.envs import GYM_ID
 
 __version__ = "0.1.0"
-
-GYM_ID = "lerobot_chopsticks/ChopsticksPick-v0"
 
 if GYM_ID not in gym.registry:
     gym.register(id=GYM_ID, entry_point="lerobot_chopsticks.sim.env:ChopsticksEnv")

@@ -14,17 +14,19 @@ from __future__ import annotations
 
 import numpy as np
 
+# Names end in ".pos" as LeRobot's robot features do: lerobot-rollout hands a policy only the
+# robot features named "*.pos" / "*.vel".
 POSE_NAMES: tuple[str, ...] = (
-    "tip.x",
-    "tip.y",
-    "tip.z",
-    "quat.w",
-    "quat.x",
-    "quat.y",
-    "quat.z",
-    "opening",
+    "tip_x.pos",
+    "tip_y.pos",
+    "tip_z.pos",
+    "quat_w.pos",
+    "quat_x.pos",
+    "quat_y.pos",
+    "quat_z.pos",
+    "opening.pos",
 )
-OBJECT_NAMES: tuple[str, ...] = ("object.x", "object.y", "object.z")
+OBJECT_NAMES: tuple[str, ...] = ("object_x.pos", "object_y.pos", "object_z.pos")
 STATE_NAMES: tuple[str, ...] = POSE_NAMES + OBJECT_NAMES
 ACTION_NAMES: tuple[str, ...] = POSE_NAMES
 
@@ -40,9 +42,9 @@ OBJECT = slice(8, 11)
 
 # Units of each dimension, for dataset cards and docs.
 UNITS: dict[str, str] = {
-    **{n: "m" for n in ("tip.x", "tip.y", "tip.z", *OBJECT_NAMES)},
-    **{n: "1 (unit quaternion)" for n in ("quat.w", "quat.x", "quat.y", "quat.z")},
-    "opening": "rad",
+    **{n: "m" for n in (*POSE_NAMES[POS], *OBJECT_NAMES)},
+    **{n: "1 (unit quaternion, w first)" for n in POSE_NAMES[QUAT]},
+    POSE_NAMES[OPENING]: "rad",
 }
 
 

@@ -65,7 +65,7 @@ class ChopsticksEnv(gym.Env):
         model_error: float = 1.0,
         model_error_seed: int = 0,
         actuation_noise: float = 2e-4,
-        max_episode_steps: int = 1500,
+        episode_length: int = 1500,
         obs_type: str = "state",
         render_mode: str | None = None,
         camera: str = "front",
@@ -85,7 +85,8 @@ class ChopsticksEnv(gym.Env):
         self.placement = placement
         self.model_error_seed = model_error_seed
         self.actuation_noise = actuation_noise
-        self.max_episode_steps = max_episode_steps
+        self.episode_length = episode_length
+        self._max_episode_steps = episode_length  # LeRobot's eval loop reads this TimeLimit attribute
         self.obs_type = obs_type
         self.render_mode = render_mode
         self.camera, self.width, self.height = camera, width, height
@@ -96,11 +97,17 @@ class ChopsticksEnv(gym.Env):
         self.kinematics = Kinematics(model_error, model_error_seed)
         nominal = Kinematics()
         home_quat = orientation_quat(0.0, HOME_PITCH, HOME_ROLL)
-        self._home_q, _ = nominal.solve_ik(HOME_POSE, home_quat, np.array([0.0, -1.4, 2.2, 0.0, 0.0, HOME_ROLL]))
+        self._home_q, _ = nominal.solve_ik(
+            HOME_POSE, home_quat, np.array([0.0, -1.4, 2.2, 0.0, 0.0, HOME_ROLL])
+        )
 
         name2id = mujoco.mj_name2id
-        self._arm_qpos = np.array([self.model.jnt_qposadr[name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in ARM_JOINTS])
-        self._open_qpos = self.model.jnt_qposadr[name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, OPENING_JOINT)]
+        self._arm_qpos = np.array(
+            [self.model.jnt_qposadr[name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in ARM_JOINTS]
+        )
+        self._open_qpos = self.model.jnt_qposadr[
+            name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, OPENING_JOINT)
+        ]
         self._obj_qpos = self.model.jnt_qposadr[name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, "object_free")]
         self._obj_geom = name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "object")
         self._bottom_geoms = [name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in BOTTOM_STICK_GEOMS]
@@ -124,6 +131,11 @@ class ChopsticksEnv(gym.Env):
         self._held = 0
         self._seed: int | None = None
         self._episode_rng = np.random.default_rng()
+
+    @property
+    def task_description(self) -> str:
+        """The task string, as in the datasets; LeRobot's eval loop reads it."""
+        return self.object.task
 
     # ----------------------------------------------------------------------------- state
     @property
@@ -166,16 +178,20 @@ class ChopsticksEnv(gym.Env):
         self._seed = int(seed) if seed is not None else int(self.np_random.integers(2**31))
         rng = np.random.default_rng(self._seed)
         options = options or {}
+        # Draw the placement even when it is overridden, so the arm's jitter depends on the seed alone.
+        xy = (
+            self.plate.grid_xy(self._seed)
+            if self.placement == "grid"
+            else self.plate.random_xy(rng, PLACEMENT_MARGIN)
+        )
         if "object_xy" in options:
             xy = np.asarray(options["object_xy"], dtype=np.float64).reshape(2)
-        elif self.placement == "grid":
-            xy = self.plate.grid_xy(self._seed)
-        else:
-            xy = self.plate.random_xy(rng, PLACEMENT_MARGIN)
         self._object_xy = xy
 
         mujoco.mj_resetData(self.model, self.data)
-        q = np.clip(self._home_q + rng.normal(0.0, HOME_JITTER, 6), self.kinematics.lower, self.kinematics.upper)
+        q = np.clip(
+            self._home_q + rng.normal(0.0, HOME_JITTER, 6), self.kinematics.lower, self.kinematics.upper
+        )
         self.data.qpos[self._arm_qpos] = q
         self.data.qpos[self._open_qpos] = HOME_OPENING
         self.data.qpos[self._obj_qpos : self._obj_qpos + 3] = [xy[0], xy[1], self._rest_z]
@@ -191,7 +207,9 @@ class ChopsticksEnv(gym.Env):
     def _check_action(self, action: np.ndarray) -> np.ndarray:
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (layout.ACTION_DIM,):
-            raise ValueError(f"action must have shape ({layout.ACTION_DIM},) {layout.ACTION_NAMES}, got {action.shape}")
+            raise ValueError(
+                f"action must have shape ({layout.ACTION_DIM},) {layout.ACTION_NAMES}, got {action.shape}"
+            )
         bad = [name for name, ok in zip(layout.ACTION_NAMES, np.isfinite(action), strict=True) if not ok]
         if bad:
             raise ValueError(f"action has non-finite values in {bad}: {action.tolist()}")
@@ -230,7 +248,7 @@ class ChopsticksEnv(gym.Env):
             self._held = 0
         success = self._held >= self._hold_steps
         terminated = success or physics_error
-        truncated = not terminated and self._steps >= self.max_episode_steps
+        truncated = not terminated and self._steps >= self.episode_length
         info = self._info(clamped=clamped, ik_residual=ik_residual, physics_error=physics_error)
         return self._observation(), float(success), terminated, truncated, info
 

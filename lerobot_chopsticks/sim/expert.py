@@ -88,7 +88,12 @@ class ScriptedExpert:
 
     def act(self, state: np.ndarray) -> np.ndarray:
         state = np.asarray(state, dtype=np.float64)
-        tip, quat, opening, obj = state[layout.POS], state[layout.QUAT], state[layout.OPENING], state[layout.OBJECT]
+        tip, quat, opening, obj = (
+            state[layout.POS],
+            state[layout.QUAT],
+            state[layout.OPENING],
+            state[layout.OBJECT],
+        )
         s = self.style
         yaw = np.arctan2(obj[1], obj[0]) + s.yaw_offset
         grasp_quat = orientation_quat(yaw, s.pitch, s.roll)
@@ -99,7 +104,9 @@ class ScriptedExpert:
         grasp[2] = max(grasp[2], obj[2] - self.object.half_size + STICK_RADIUS + 0.0015)
         above = grasp + np.array([0.0, 0.0, s.approach_height])
 
-        rel = Rotation.from_quat(quat, scalar_first=True).inv().apply(obj - tip)  # object in the sticks' frame
+        rel = (
+            Rotation.from_quat(quat, scalar_first=True).inv().apply(obj - tip)
+        )  # object in the sticks' frame
         reach = STICK_LENGTH + rel[0]
         between = (
             -0.035 < rel[0] < 0.004
@@ -136,7 +143,11 @@ class ScriptedExpert:
         dist = np.linalg.norm(delta)
         position = target if dist <= step else tip + delta * (step / dist)
         return np.concatenate(
-            [position, self._turn(quat, grasp_quat, 1.5 * LOOKAHEAD), [np.clip(target_opening, *OPENING_RANGE)]]
+            [
+                position,
+                self._turn(quat, grasp_quat, 1.5 * LOOKAHEAD),
+                [np.clip(target_opening, *OPENING_RANGE)],
+            ]
         )
 
     @staticmethod
@@ -148,5 +159,3 @@ class ScriptedExpert:
             return layout.canonicalize_quat(target)
         quat = Slerp([0.0, 1.0], rots)(max_angle / angle).as_quat(scalar_first=True)
         return layout.canonicalize_quat(quat)
-
-

@@ -32,14 +32,18 @@ def _nominal_model() -> pin.Model:
     body = mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_BODY, mj.site_bodyid[sid])
     parent = model.frames[model.getFrameId(body)]
     site = pin.SE3(pin.Quaternion(*mj.site_quat[sid]).matrix(), mj.site_pos[sid].copy())
-    model.addFrame(pin.Frame("tip", parent.parentJoint, model.getFrameId(body), parent.placement * site, pin.OP_FRAME))
+    model.addFrame(
+        pin.Frame("tip", parent.parentJoint, model.getFrameId(body), parent.placement * site, pin.OP_FRAME)
+    )
     if tuple(model.names[1:]) != (*ARM_JOINTS, OPENING_JOINT):
         raise RuntimeError(f"unexpected joint order in {ROBOT_XML}: {list(model.names[1:])}")
     return model
 
 
 def _perturb(placement: pin.SE3, rng: np.random.Generator, scale: float) -> pin.SE3:
-    delta = pin.SE3(pin.exp3(rng.normal(0.0, ROTATION_STD * scale, 3)), rng.normal(0.0, TRANSLATION_STD * scale, 3))
+    delta = pin.SE3(
+        pin.exp3(rng.normal(0.0, ROTATION_STD * scale, 3)), rng.normal(0.0, TRANSLATION_STD * scale, 3)
+    )
     return placement * delta
 
 

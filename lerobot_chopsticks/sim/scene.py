@@ -48,9 +48,15 @@ class ObjectSpec:
 
 
 OBJECTS: dict[str, ObjectSpec] = {
-    "cube": ObjectSpec("cube", "box", 0.005, 0.0012, "pick up the 10 mm cube with the chopsticks and hold it"),
-    "ball20": ObjectSpec("ball20", "sphere", 0.010, 0.004, "pick up the 20 mm ball with the chopsticks and hold it"),
-    "ball14": ObjectSpec("ball14", "sphere", 0.007, 0.003, "pick up the 14 mm ball with the chopsticks and hold it"),
+    "cube": ObjectSpec(
+        "cube", "box", 0.005, 0.0012, "pick up the 10 mm cube with the chopsticks and hold it"
+    ),
+    "ball20": ObjectSpec(
+        "ball20", "sphere", 0.010, 0.004, "pick up the 20 mm ball with the chopsticks and hold it"
+    ),
+    "ball14": ObjectSpec(
+        "ball14", "sphere", 0.007, 0.003, "pick up the 14 mm ball with the chopsticks and hold it"
+    ),
 }
 
 

@@ -14,15 +14,15 @@
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
   <visual>
     <global offwidth="640" offheight="480"/>
-    <quality shadowsize="2048"/>
+    <quality shadowsize="0" offsamples="0"/>
   </visual>
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.55 0.55 0.52" rgb2="0.5 0.5 0.47" width="256" height="256"/>
-    <material name="table" texture="grid" texrepeat="8 8" reflectance="0.05"/>
+    <material name="table" texture="grid" texrepeat="8 8"/>
     <material name="plate" rgba="0.93 0.93 0.9 1"/>
   </asset>
   <worldbody>
-    <light name="key" pos="0.3 -0.6 1.2" dir="0.1 0.5 -1" diffuse="0.8 0.8 0.8" castshadow="true"/>
+    <light name="key" pos="0.3 -0.6 1.2" dir="0.1 0.5 -1" diffuse="0.8 0.8 0.8" castshadow="false"/>
     <light name="fill" pos="0.6 0.6 1.0" dir="-0.1 -0.5 -1" diffuse="0.4 0.4 0.4" castshadow="false"/>
     <geom name="table" type="plane" size="1 1 0.01" material="table" contype="1" conaffinity="3"/>
     <!-- Plate top at z = 0.005. -->

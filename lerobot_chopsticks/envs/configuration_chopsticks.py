@@ -1,0 +1,75 @@
+"""LeRobot ``EnvConfig`` of the chopsticks pick task: ``lerobot-eval --env.type=chopsticks``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.envs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
+
+from lerobot_chopsticks.layout import ACTION_DIM, STATE_DIM
+
+GYM_ID = "lerobot_chopsticks/ChopsticksPick-v0"
+
+
+@EnvConfig.register_subclass("chopsticks")
+@dataclass
+class ChopsticksEnvConfig(EnvConfig):
+    """Pick up ``task`` (cube, ball20, ball14) with the chopsticks; see ``lerobot_chopsticks.sim.env``.
+
+    ``placement="grid"`` puts the object at the centre of cell ``seed mod 25`` of the plate's
+    5 x 5 grid (the paper's protocol: 25 consecutive seeds visit every cell once).
+    """
+
+    task: str | None = "cube"
+    fps: int = 100
+    placement: str = "grid"
+    model_error: float = 1.0
+    model_error_seed: int = 0
+    actuation_noise: float = 2e-4
+    episode_length: int = 1500
+    obs_type: str = "state"  # or "pixels_state" (adds the camera image)
+    render_mode: str = "rgb_array"
+    camera: str = "front"
+    observation_width: int = 320
+    observation_height: int = 240
+    features: dict[str, PolicyFeature] = field(
+        default_factory=lambda: {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(STATE_DIM,)),
+        }
+    )
+    features_map: dict[str, str] = field(
+        default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE, "pixels": OBS_IMAGE}
+    )
+
+    def __post_init__(self):
+        if self.obs_type == "pixels_state":
+            self.features["pixels"] = PolicyFeature(
+                type=FeatureType.VISUAL, shape=(self.observation_height, self.observation_width, 3)
+            )
+
+    @property
+    def package_name(self) -> str:
+        return "lerobot_chopsticks"
+
+    @property
+    def gym_id(self) -> str:
+        return GYM_ID
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {
+            "task": self.task,
+            "placement": self.placement,
+            "model_error": self.model_error,
+            "model_error_seed": self.model_error_seed,
+            "actuation_noise": self.actuation_noise,
+            "episode_length": self.episode_length,
+            "obs_type": self.obs_type,
+            "render_mode": self.render_mode,
+            "camera": self.camera,
+            "width": self.observation_width,
+            "height": self.observation_height,
+        }
