@@ -11,6 +11,20 @@ from lerobot_chopsticks.policies.knn.configuration_knn import KnnSettings
 from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import BCSettings
 
 
+@dataclass
+class EnsembleBCSettings(BCSettings):
+    """The ensemble's BC part: the paper's BC with noise."""
+
+    noise_eta: float = 0.1
+
+
+@dataclass
+class EnsembleKnnSettings(KnnSettings):
+    """The ensemble's k-NN part, in the object frame: where the object lies on the plate weighs little."""
+
+    object_weight: float = 1.0
+
+
 @PreTrainedConfig.register_subclass("bc_knn_ensemble")
 @dataclass
 class BCKnnEnsembleConfig(FramePolicyConfig):
@@ -25,8 +39,10 @@ class BCKnnEnsembleConfig(FramePolicyConfig):
     """
 
     frame: str = "object"
-    bc: BCSettings = field(default_factory=lambda: BCSettings(noise_eta=0.1))
-    knn: KnnSettings = field(default_factory=lambda: KnnSettings(object_weight=1.0))
+    # Own classes rather than default_factory overrides: draccus fills a partly given nested
+    # config (e.g. only --policy.bc.hidden_dims) from the class defaults.
+    bc: EnsembleBCSettings = field(default_factory=EnsembleBCSettings)
+    knn: EnsembleKnnSettings = field(default_factory=EnsembleKnnSettings)
     alpha: float | None = None
     alpha_quantile: float = 0.95
     alpha_holdout_fraction: float = 0.1

@@ -1,0 +1,130 @@
+"""configs/ with lerobot-train, then lerobot-eval on the checkpoints in the chopsticks env.
+
+The three trainings run in one subprocess and the three evaluations in another (each calls the
+CLI's ``main()`` with its argv, as the console scripts do), to pay LeRobot's start-up once each.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from safetensors.torch import load_file
+
+pytest.importorskip("accelerate", reason="lerobot-train needs accelerate (lerobot[training])")
+
+from lerobot.configs.train import TrainPipelineConfig
+from policy_helpers import make_dataset
+
+import lerobot_chopsticks  # noqa: F401  (registers the policy types)
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = sorted((ROOT / "configs").glob("*.json"))
+TABLE_I = {"bc_robotc", "bc_objc", "bc_objc_noise", "knn_robotc", "knn_objc", "ensemble"}
+TRAINED = ("bc_objc_noise", "knn_objc", "ensemble")  # one of each policy type
+BATCH = 64
+
+DRIVER = """
+import json, sys
+from lerobot.scripts import lerobot_eval, lerobot_train
+for script, argv in json.loads(sys.argv[1]):
+    sys.argv = [script, *argv]
+    (lerobot_train if script == "lerobot-train" else lerobot_eval).main()
+"""
+
+
+def run_clis(runs: list[tuple[str, list[str]]]) -> str:
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    result = subprocess.run(
+        [sys.executable, "-c", DRIVER, json.dumps(runs)], capture_output=True, text=True, env=env, cwd=ROOT
+    )
+    assert result.returncode == 0, result.stderr[-4000:]
+    return result.stdout + result.stderr
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    return make_dataset(tmp_path_factory.mktemp("train") / "ds", n_episodes=5, length=40)
+
+
+def dataset_args(dataset) -> list[str]:
+    return [f"--dataset.repo_id={dataset.repo_id}", f"--dataset.root={dataset.root}"]
+
+
+def test_there_is_one_config_per_table_i_agent_and_it_needs_only_the_dataset(dataset):
+    assert {path.stem for path in CONFIGS} == TABLE_I
+    for path in CONFIGS:
+        cfg = TrainPipelineConfig.from_pretrained(path, cli_args=dataset_args(dataset))
+        cfg.validate()
+        assert cfg.dataset.root == str(dataset.root) and not cfg.policy.push_to_hub
+        assert cfg.num_workers == 0 and not cfg.wandb.enable and cfg.env_eval_freq == 0
+
+
+@pytest.fixture(scope="module")
+def checkpoints(dataset, tmp_path_factory):
+    """One epoch (ceil(frames / batch) steps) of each policy type, from its Table I config."""
+    out = tmp_path_factory.mktemp("runs")
+    steps = math.ceil(dataset.num_frames / BATCH)
+    runs = [
+        (
+            "lerobot-train",
+            [
+                f"--config_path={ROOT / 'configs' / f'{name}.json'}",
+                *dataset_args(dataset),
+                f"--steps={steps}",
+                f"--batch_size={BATCH}",
+                f"--output_dir={out / name}",
+            ],
+        )
+        for name in TRAINED
+    ]
+    run_clis(runs)
+    return {name: out / name / "checkpoints" / "last" / "pretrained_model" for name in TRAINED}
+
+
+def test_lerobot_train_writes_checkpoints_with_the_whole_index(dataset, checkpoints):
+    for name, path in checkpoints.items():
+        assert {
+            "config.json",
+            "model.safetensors",
+            "policy_preprocessor.json",
+            "policy_postprocessor.json",
+        } <= {p.name for p in path.iterdir()}, name
+        config = json.loads((path / "config.json").read_text())
+        assert config["frame"] == "object", name
+    bc = load_file(checkpoints["bc_objc_noise"] / "model.safetensors")
+    assert {"network.state_mean", "network.state_std", "network.mlp.0.weight"} <= bc.keys()
+    for name in ("knn_objc", "ensemble"):
+        tensors = load_file(checkpoints[name] / "model.safetensors")
+        assert tensors["index.states"].shape == (dataset.num_frames, 11), name
+        assert tensors["index.frame_index"].tolist() == list(range(dataset.num_frames)), name
+    assert math.isfinite(load_file(checkpoints["ensemble"] / "model.safetensors")["calibrated_alpha"].item())
+
+
+def test_lerobot_eval_runs_the_checkpoints_in_the_chopsticks_env(checkpoints, tmp_path):
+    pytest.importorskip("lerobot_chopsticks.envs.configuration_chopsticks")
+    runs = [
+        (
+            "lerobot-eval",
+            [
+                f"--policy.path={path}",
+                "--env.type=chopsticks",
+                "--env.episode_length=15",
+                "--eval.n_episodes=2",
+                "--eval.batch_size=1",
+                f"--output_dir={tmp_path / name}",
+            ],
+        )
+        for name, path in checkpoints.items()
+    ]
+    log = run_clis(runs)
+    for name in checkpoints:
+        info = json.loads((tmp_path / name / "eval_info.json").read_text())
+        assert info["overall"]["n_episodes"] == 2, name
+    # the ensemble's report of the first rollout, logged when the second one resets it
+    assert "bc_knn_ensemble episode (env 0): k-NN on" in log
