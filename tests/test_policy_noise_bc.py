@@ -12,7 +12,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from policy_helpers import make_dataset
 
 from lerobot_chopsticks.frames import frame_state_stats
-from lerobot_chopsticks.layout import STATE_NAMES
+from lerobot_chopsticks.layout import OPENING, STATE_NAMES
 from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import NoiseBCConfig
 from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import (
     NoiseBCPolicy,
@@ -78,12 +78,13 @@ def test_noise_hits_the_configured_fraction_with_the_configured_scale_and_keeps_
 
 
 def test_noise_dims_restricts_the_noise():
-    policy = policy_with_stats(noise_eta=0.5, noise_fraction=1.0, noise_dims=["tip.x", "opening"])
+    names = [STATE_NAMES[0], STATE_NAMES[OPENING]]
+    policy = policy_with_stats(noise_eta=0.5, noise_fraction=1.0, noise_dims=names)
     policy.train()
     batch = random_batch(64)
     seen, _ = network_inputs(policy, batch)
     changed = (seen != batch[OBS_STATE]).any(dim=0)
-    assert [name for name, c in zip(STATE_NAMES, changed, strict=True) if c] == ["tip.x", "opening"]
+    assert [name for name, c in zip(STATE_NAMES, changed, strict=True) if c] == names
 
 
 def test_eta_zero_is_plain_bc():
@@ -181,7 +182,7 @@ def test_a_policy_without_statistics_refuses_to_act():
 
 def test_bad_settings_are_named():
     with pytest.raises(ValueError, match="noise_dims"):
-        NoiseBCConfig(noise_dims=["tip.w"])
+        NoiseBCConfig(noise_dims=["no_such_dimension"])
     with pytest.raises(ValueError, match="noise_fraction"):
         NoiseBCConfig(noise_fraction=1.5)
     with pytest.raises(ValueError, match=r"observation\.state"):
