@@ -1,0 +1,163 @@
+"""Evaluation on the paper's protocol: 25 trials, the object at the centre of each 5 x 5 grid cell.
+
+Policies run through LeRobot's own evaluation loop (``lerobot.scripts.lerobot_eval.eval_policy``)
+on vectorised ``chopsticks`` envs (cell = seed mod 25); the Replay row re-runs a
+demonstration's recorded actions open loop with the object where that demonstration had it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_chopsticks.layout import STATE_DIM
+
+GRID_TRIALS = 25
+# Evaluation seeds start here: a multiple of 25 (so trial i is in cell i) far from the seeds of
+# the demonstrations (0, 1, ...), whose home jitter and actuation noise it must not repeat.
+EVAL_START_SEED = 100_000
+# Replays start from a fresh seed (another home jitter and actuation-noise stream) so that they
+# test the repeatability of the robot, not the determinism of the simulator.
+REPLAY_SEED_OFFSET = 1_000_000
+
+
+@dataclass
+class EvalResult:
+    """Per-trial outcome of one agent on one object; ``states`` are all states it visited."""
+
+    successes: list[bool]
+    seeds: list[int]
+    object_xy: list[list[float]]
+    states: np.ndarray = field(repr=False)
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def success_rate(self) -> float:
+        return 100.0 * float(np.mean(self.successes)) if self.successes else float("nan")
+
+    def to_json(self) -> dict:
+        return {
+            "success_rate": self.success_rate,
+            "successes": self.successes,
+            "seeds": self.seeds,
+            "object_xy": self.object_xy,
+            **self.extra,
+        }
+
+
+def evaluate_policy(
+    task: str,
+    policy_path: Path | None,
+    trials: int = GRID_TRIALS,
+    episode_length: int = 1500,
+    batch_size: int = GRID_TRIALS,
+    model_error: float = 1.0,
+) -> EvalResult:
+    """Run a trained policy (``policy_path``: a ``pretrained_model`` folder) or, for ``None``,
+    the scripted expert (mean style) for ``trials`` grid placements of ``task``."""
+    import torch
+    from lerobot.configs import PreTrainedConfig
+    from lerobot.envs import make_env, make_env_pre_post_processors
+    from lerobot.policies import make_policy, make_pre_post_processors
+    from lerobot.scripts.lerobot_eval import eval_policy
+    from lerobot.utils.constants import OBS_STATE
+
+    from lerobot_chopsticks.envs import ChopsticksEnvConfig
+    from lerobot_chopsticks.policies.chopsticks_expert.configuration_chopsticks_expert import (
+        ChopsticksExpertConfig,
+    )
+    from lerobot_chopsticks.sim.scene import build_model, plate_from_model
+
+    torch.set_num_threads(1)  # one process per core; tiny networks gain nothing from threads
+    env_cfg = ChopsticksEnvConfig(
+        task=task, placement="grid", episode_length=episode_length, model_error=model_error
+    )
+    if policy_path is None:
+        policy_cfg = ChopsticksExpertConfig(task=task, device="cpu")
+    else:
+        policy_cfg = PreTrainedConfig.from_pretrained(policy_path)
+        policy_cfg.pretrained_path = str(policy_path)
+        policy_cfg.device = "cpu"
+    envs = make_env(env_cfg, n_envs=min(batch_size, trials), use_async_envs=False)
+    vec_env = next(iter(next(iter(envs.values())).values()))
+    try:
+        policy = make_policy(policy_cfg, env_cfg=env_cfg)
+        policy.eval()
+        preprocessor, postprocessor = make_pre_post_processors(
+            policy_cfg=policy_cfg,
+            pretrained_path=policy_cfg.pretrained_path,
+            preprocessor_overrides={"device_processor": {"device": "cpu"}},
+        )
+        env_pre, env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
+        with torch.no_grad():
+            info = eval_policy(
+                vec_env,
+                policy,
+                env_pre,
+                env_post,
+                preprocessor,
+                postprocessor,
+                n_episodes=trials,
+                start_seed=EVAL_START_SEED,
+                return_episode_data=True,
+            )
+    finally:
+        vec_env.close()
+    plate = plate_from_model(build_model(task))
+    per_episode = info["per_episode"]
+    seeds = [int(ep["seed"]) for ep in per_episode]
+    episodes = info["episodes"]
+    states = episodes[OBS_STATE].numpy().reshape(-1, STATE_DIM)
+    keep = episodes["episode_index"].numpy() < trials
+    return EvalResult(
+        successes=[bool(ep["success"]) for ep in per_episode],
+        seeds=seeds,
+        object_xy=[plate.grid_xy(s).round(4).tolist() for s in seeds],
+        states=states[keep],
+    )
+
+
+def replay_demonstrations(
+    task: str,
+    dataset_root: Path,
+    trials: int = GRID_TRIALS,
+    episode_length: int = 1500,
+    model_error: float = 1.0,
+) -> EvalResult:
+    """Replay the actions of the first ``trials`` demonstrations open loop, with the object placed
+    exactly where each demonstration had it (the paper's test of hardware repeatability). After
+    the recorded actions the last target is held, as a robot holds its last command."""
+    from lerobot.datasets import LeRobotDataset
+    from lerobot.utils.constants import ACTION, OBS_STATE
+
+    from lerobot_chopsticks.data.writer import read_episode_infos
+    from lerobot_chopsticks.layout import OBJECT
+    from lerobot_chopsticks.sim.env import ChopsticksEnv
+
+    infos = read_episode_infos(dataset_root)[:trials]
+    frames = LeRobotDataset(repo_id=dataset_root.name, root=dataset_root).hf_dataset.with_format("numpy")
+    episode_index, all_states, all_actions = frames["episode_index"], frames[OBS_STATE], frames[ACTION]
+    env = ChopsticksEnv(
+        task,
+        model_error=model_error,
+        model_error_seed=infos[0].model_error_seed,
+        episode_length=episode_length,
+    )
+    successes, seeds, xys, states = [], [], [], []
+    for index, info in enumerate(infos):
+        rows = np.flatnonzero(episode_index == index)
+        actions = all_actions[rows]
+        xy = all_states[rows[0], OBJECT][:2]
+        obs, _ = env.reset(seed=info.seed + REPLAY_SEED_OFFSET, options={"object_xy": xy})
+        success, done, step = False, False, 0
+        while not done:
+            states.append(obs["agent_pos"])
+            obs, _, terminated, truncated, step_info = env.step(actions[min(step, len(actions) - 1)])
+            success, done, step = bool(step_info["is_success"]), terminated or truncated, step + 1
+        successes.append(success)
+        seeds.append(int(info.seed))
+        xys.append(xy.round(4).tolist())
+    env.close()
+    return EvalResult(successes=successes, seeds=seeds, object_xy=xys, states=np.asarray(states))

@@ -1,0 +1,287 @@
+"""``lerobot-chopsticks reproduce --out DIR``: the paper's Table I, Fig. 4 and Fig. 5 in simulation.
+
+Stages, each resumable (a finished stage leaves ``DIR/stages/<name>.json`` and is skipped when
+the command runs again; an unfinished one is redone from scratch):
+
+1. ``collect:<object>``        expert demonstrations (``lerobot-chopsticks collect``), one dataset per object
+2. ``train:<agent>:<object>``  the six agents of Table I (``lerobot-train --config_path=configs/<agent>.json``)
+3. ``eval:<row>:<object>``     25 grid trials per row and object (LeRobot's ``eval_policy``), Replay included
+4. ``report``                  table_1.md/json, heatmaps.png, covariate_shift.png/json
+5. ``noise_gym``               noise injection on gymnasium MuJoCo tasks (noise_gym.json/png)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_chopsticks.reproduce.report import AGENTS, OBJECTS, ROWS
+
+CONFIGS_DIR = Path(__file__).resolve().parents[2] / "configs"
+
+
+@dataclass(frozen=True)
+class Scale:
+    """How big a run is: demonstrations, training and evaluation sizes."""
+
+    demos: int  # successful demonstrations per object
+    bc_steps: int  # lerobot-train steps of the networks (k-NN indexing takes one pass)
+    episode_length: int  # evaluation time limit, steps at 100 Hz
+    trials: int  # grid trials per row and object (25 visit every cell once)
+    gym_demos: int  # noise_gym: demonstration episodes per task
+    gym_steps: int  # noise_gym: BC training steps per agent
+    gym_eval_episodes: int
+
+
+SCALES = {
+    # The paper's scale: 500 demonstrations per object, 25 trials, 15 s per trial.
+    "full": Scale(
+        demos=500,
+        bc_steps=20000,
+        episode_length=1500,
+        trials=25,
+        gym_demos=10,
+        gym_steps=3000,
+        gym_eval_episodes=20,
+    ),
+    # Every row and object, few demonstrations and training steps: minutes, not hours.
+    "quick": Scale(
+        demos=30,
+        bc_steps=1500,
+        episode_length=1000,
+        trials=25,
+        gym_demos=4,
+        gym_steps=800,
+        gym_eval_episodes=5,
+    ),
+    # The test suite's end-to-end run: seconds per stage.
+    "tiny": Scale(
+        demos=2, bc_steps=20, episode_length=150, trials=2, gym_demos=1, gym_steps=20, gym_eval_episodes=1
+    ),
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=Path("outputs/reproduce"), help="output directory")
+    size = parser.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_const", const="quick", dest="scale", help="minutes-long run")
+    size.add_argument("--scale", choices=sorted(SCALES), default="full")
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes")
+    parser.add_argument("--configs", type=Path, default=CONFIGS_DIR, help="folder of the agents' configs")
+    parser.add_argument("--skip-noise-gym", action="store_true", help="leave out stage 5")
+
+
+class Stages:
+    """Runs named stages once: a finished stage's record in ``DIR/stages`` makes it a no-op."""
+
+    def __init__(self, out: Path):
+        self.dir = out / "stages"
+        self.dir.mkdir(parents=True, exist_ok=True)
+
+    def record(self, name: str) -> Path:
+        return self.dir / f"{name.replace(':', '__')}.json"
+
+    def done(self, name: str) -> bool:
+        return self.record(name).is_file()
+
+    def finish(self, name: str, seconds: float, **details) -> None:
+        tmp = self.record(name).with_suffix(".tmp")
+        tmp.write_text(json.dumps({"stage": name, "seconds": round(seconds, 1), **details}, indent=2))
+        tmp.replace(self.record(name))
+
+    def run(self, name: str, fn: Callable[[], dict | None], outputs: list[Path] = ()) -> bool:
+        """Run ``fn`` unless ``name`` is done; its ``outputs`` are cleared first. True if it ran."""
+        if self.done(name):
+            return False
+        for path in outputs:
+            shutil.rmtree(path, ignore_errors=True)
+        start = time.perf_counter()
+        details = fn() or {}
+        self.finish(name, time.perf_counter() - start, **details)
+        return True
+
+
+def dataset_dir(out: Path, obj: str) -> Path:
+    return out / "data" / obj
+
+
+def policy_dir(out: Path, agent: str, obj: str) -> Path:
+    return out / "train" / agent / obj
+
+
+def pretrained_path(out: Path, agent: str, obj: str) -> Path:
+    return policy_dir(out, agent, obj) / "checkpoints" / "last" / "pretrained_model"
+
+
+# --------------------------------------------------------------------------------------- stages
+def collect(out: Path, obj: str, scale: Scale, workers: int) -> dict:
+    from lerobot_chopsticks.cli import main as cli_main
+
+    argv = ["collect", "--task", obj, "--episodes", str(scale.demos), "--workers", str(workers)]
+    argv += ["--root", str(dataset_dir(out, obj)), "--repo-id", f"local/chopsticks_{obj}"]
+    if cli_main(argv) != 0:
+        raise RuntimeError(f"collecting demonstrations of {obj} failed")
+    return {"demos": scale.demos}
+
+
+def train_command(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> list[str]:
+    """The ``lerobot-train`` call of one agent: the config file, the dataset and the sizes."""
+    return [
+        str(Path(sys.executable).with_name("lerobot-train")),
+        f"--config_path={configs / f'{agent}.json'}",
+        f"--dataset.repo_id=local/chopsticks_{obj}",
+        f"--dataset.root={dataset_dir(out, obj)}",
+        f"--output_dir={policy_dir(out, agent, obj)}",
+        f"--job_name={agent}_{obj}",
+        f"--steps={scale.bc_steps}",
+        "--save_checkpoint=true",
+    ]
+
+
+def train(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> dict:
+    log = out / "logs" / f"train_{agent}_{obj}.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    cmd = train_command(out, agent, obj, scale, configs)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
+    with log.open("w") as f:
+        f.write(" ".join(cmd) + "\n")
+        f.flush()
+        result = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, env=env, check=False)
+    if result.returncode != 0 or not pretrained_path(out, agent, obj).is_dir():
+        raise RuntimeError(f"lerobot-train of {agent} on {obj} failed (exit {result.returncode}); see {log}")
+    return {"command": cmd}
+
+
+def evaluate(out: Path, row: str, obj: str, scale: Scale) -> dict:
+    """Evaluate one row on one object; writes eval/<row>/<obj>.json and the visited states (.npy)."""
+    from lerobot_chopsticks.reproduce.evaluate import evaluate_policy, replay_demonstrations
+
+    if row == "replay":
+        result = replay_demonstrations(obj, dataset_dir(out, obj), scale.trials, scale.episode_length)
+    else:
+        path = None if row == "expert" else pretrained_path(out, row, obj)
+        result = evaluate_policy(obj, path, scale.trials, scale.episode_length)
+    target = out / "eval" / row
+    target.mkdir(parents=True, exist_ok=True)
+    np.save(target / f"{obj}_states.npy", result.states.astype(np.float32))
+    (target / f"{obj}.json").write_text(json.dumps(result.to_json(), indent=2))
+    return {"success_rate": result.success_rate}
+
+
+def report(out: Path) -> str:
+    from lerobot.datasets import LeRobotDataset
+    from lerobot.utils.constants import OBS_STATE
+
+    from lerobot_chopsticks.reproduce.report import plot_heatmaps, plot_shift, shift_table, write_table
+
+    results = {
+        row: {obj: json.loads((out / "eval" / row / f"{obj}.json").read_text()) for obj in OBJECTS}
+        for row, _ in ROWS
+    }
+    markdown = write_table(results, out)
+    plot_heatmaps(results, out / "heatmaps.png")
+    demo_states = {
+        obj: LeRobotDataset(
+            repo_id=f"local/chopsticks_{obj}", root=dataset_dir(out, obj)
+        ).hf_dataset.with_format("numpy")[OBS_STATE]
+        for obj in OBJECTS
+    }
+    states = {
+        row: {obj: np.load(out / "eval" / row / f"{obj}_states.npy") for obj in OBJECTS} for row, _ in ROWS
+    }
+    shift = shift_table(states, demo_states)
+    (out / "covariate_shift.json").write_text(json.dumps(shift, indent=2))
+    plot_shift(states, demo_states, shift, out / "covariate_shift.png")
+    return markdown
+
+
+def noise_gym(out: Path, scale: Scale) -> dict:
+    from lerobot_chopsticks.noise_gym.experiment import run_noise_experiment
+
+    result = run_noise_experiment(
+        out / "noise_gym",
+        n_demos=scale.gym_demos,
+        train_steps=scale.gym_steps,
+        n_eval_episodes=scale.gym_eval_episodes,
+    )
+    return {"tasks": sorted(result.get("tasks", result))}
+
+
+# --------------------------------------------------------------------------------------- driver
+def _parallel(
+    jobs: list[tuple[str, Callable[[], dict | None]]], stages: Stages, workers: int, desc: str, outputs
+) -> None:
+    """Run the not-yet-done jobs, ``workers`` at a time, with a progress bar."""
+    from tqdm import tqdm
+
+    todo = [(name, fn) for name, fn in jobs if not stages.done(name)]
+    with tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="job") as bar:
+        if not todo:
+            return
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(stages.run, name, fn, outputs(name)): name for name, fn in todo}
+            for future in futures:
+                future.result()
+                bar.update(1)
+                bar.set_postfix_str(futures[future])
+
+
+def _in_process(fn: Callable, *args) -> Callable[[], dict]:
+    """A job that runs ``fn(*args)`` in a fresh process (one simulation per core)."""
+
+    def job() -> dict:
+        with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+            return pool.submit(fn, *args).result()
+
+    return job
+
+
+def run(args: argparse.Namespace) -> int:
+    scale = SCALES[args.scale]
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "scale.json").write_text(json.dumps({"scale": args.scale, **asdict(scale)}, indent=2))
+    stages = Stages(out)
+    start = time.perf_counter()
+
+    for obj in OBJECTS:
+        stages.run(
+            f"collect:{obj}", lambda obj=obj: collect(out, obj, scale, args.workers), [dataset_dir(out, obj)]
+        )
+
+    train_jobs = [
+        (f"train:{agent}:{obj}", lambda a=agent, o=obj: train(out, a, o, scale, args.configs))
+        for agent in AGENTS
+        for obj in OBJECTS
+    ]
+    _parallel(train_jobs, stages, args.workers, "train", lambda name: [policy_dir(out, *name.split(":")[1:])])
+
+    eval_jobs = [
+        (f"eval:{row}:{obj}", _in_process(evaluate, out, row, obj, scale))
+        for row, _ in ROWS
+        for obj in OBJECTS
+    ]
+    _parallel(eval_jobs, stages, args.workers, "evaluate", lambda name: [])
+
+    stages.run("report", lambda: {"table": report(out)})
+    if not args.skip_noise_gym:
+        stages.run("noise_gym", lambda: noise_gym(out, scale), [out / "noise_gym"])
+
+    print(
+        f"\nTable I (success %, simulation / paper), {args.scale} scale, {time.perf_counter() - start:.0f} s:\n"
+    )
+    print((out / "table_1.md").read_text())
+    print(f"Outputs in {out}: table_1.md/json, heatmaps.png, covariate_shift.png/json, noise_gym/")
+    return 0
