@@ -44,6 +44,11 @@ OPENING_RANGE = (0.0, 0.4)  # rad
 # Targets outside this box (tip position, m) are clamped into it.
 WORKSPACE_LOW = np.array([0.25, -0.25, 0.0])
 WORKSPACE_HIGH = np.array([0.70, 0.25, 0.35])
+_INSTABILITY_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
 
 
 def orientation_quat(yaw: float, pitch: float, roll: float) -> np.ndarray:
@@ -228,11 +233,11 @@ class ChopsticksEnv(gym.Env):
         self.data.ctrl[:6] = q_target
         self.data.ctrl[6] = opening
 
-        bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        instabilities = self._instability_count()
         for _ in range(SUBSTEPS):
             mujoco.mj_step(self.model, self.data)
         physics_error = bool(
-            self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > bad_qacc
+            self._instability_count() > instabilities
             or not np.all(np.isfinite(self.data.qpos))
             or not np.all(np.isfinite(self.data.qvel))
         )
@@ -251,6 +256,11 @@ class ChopsticksEnv(gym.Env):
         truncated = not terminated and self._steps >= self.episode_length
         info = self._info(clamped=clamped, ik_residual=ik_residual, physics_error=physics_error)
         return self._observation(), float(success), terminated, truncated, info
+
+    def _instability_count(self) -> int:
+        # MuJoCo resets the data itself on a bad qpos/qvel (leaving finite values), so its
+        # warning counters, not only NaNs, tell that the simulation blew up.
+        return sum(self.data.warning[w].number for w in _INSTABILITY_WARNINGS)
 
     def _object_held(self) -> bool:
         """Touching both sticks and lifted: what "held in the air" means for success."""
