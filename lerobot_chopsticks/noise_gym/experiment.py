@@ -26,14 +26,26 @@ from lerobot_chopsticks.noise_gym.rollout import rollout
 from lerobot_chopsticks.noise_gym.stats import paired_ttest
 
 TASKS = ("InvertedPendulum-v5", "InvertedDoublePendulum-v5", "Reacher-v5")
-ETA = 1.0
+# Demonstrations per task: few enough that plain BC falls clearly short of the expert (the
+# regime the paper addresses), judged on validation seeds. Episodes last 1000, 1000, 50 steps.
+N_DEMOS = {"InvertedPendulum-v5": 5, "InvertedDoublePendulum-v5": 10, "Reacher-v5": 20}
+# Noise scale per task: the eta with the best mean return with noise on validation agents and
+# episodes (`experiments/noise_gym.py --size quick --validate 0.1,0.3,1,3`; 3 seeds each), never
+# on the reported ones. Validation means without noise / eta 0.1, 0.3, 1, 3:
+# IP 56.6 / 369, 68.0, 405, 79.7; IDP 1366 / 1169, 1918, 315, 271; Reacher -7.51 / -6.40, -6.61, -6.73, -6.42.
+ETA = {"InvertedPendulum-v5": 1.0, "InvertedDoublePendulum-v5": 0.3, "Reacher-v5": 0.1}
 EVAL_SEED_OFFSET = 10_000
+PRESETS = {  # the sizes of experiments/noise_gym.py and of the reproduction pipeline
+    "tiny": {"n_demos": 1, "n_seeds": 2, "train_steps": 20, "n_eval_episodes": 2},
+    "quick": {"n_demos": N_DEMOS, "n_seeds": 5, "train_steps": 3000, "n_eval_episodes": 10},
+    "full": {"n_demos": N_DEMOS, "n_seeds": 5, "train_steps": 10_000, "n_eval_episodes": 20},
+}
 
 
 def run_noise_experiment(
     out_dir: Path,
     tasks: Sequence[str] = TASKS,
-    n_demos: int | Mapping[str, int] = 10,
+    n_demos: int | Mapping[str, int] = N_DEMOS,
     n_seeds: int = 5,
     train_steps: int = 3000,
     n_eval_episodes: int = 10,
@@ -47,11 +59,11 @@ def run_noise_experiment(
     ``n_demos`` and ``eta`` are one value for all tasks or one per task. Non-finite t or p
     (all pairs equal) are written as null.
     """
-    n_demos_of = _per_task(n_demos, tasks, "n_demos")
-    eta_of = _per_task(eta, tasks, "eta")
     if n_seeds < 2:
         raise ValueError(f"n_seeds must be >= 2 for a paired t-test, got {n_seeds}")
     experts = {task: make_expert(task) for task in tasks}  # fails early on an unknown task
+    n_demos_of = _per_task(n_demos, tasks, "n_demos")
+    eta_of = _per_task(eta, tasks, "eta")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
@@ -101,13 +113,17 @@ def run_noise_experiment(
         "tasks": results,
         "wall_s": round(time.perf_counter() - start, 1),
     }
-    (out_dir / "noise_gym.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-    plot_results(summary, out_dir / "noise_gym.png")
+    # each file appears whole or not at all (written aside, then renamed)
+    plot_results(summary, out_dir / "noise_gym.png.tmp")
+    (out_dir / "noise_gym.png.tmp").replace(out_dir / "noise_gym.png")
+    (out_dir / "noise_gym.json.tmp").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    (out_dir / "noise_gym.json.tmp").replace(out_dir / "noise_gym.json")
     return summary
 
 
 def plot_results(summary: dict, path: Path) -> None:
-    """One panel per task: mean return over seeds without and with noise (error bar: std), expert dashed."""
+    """One panel per task: mean return over seeds without and with noise (error bar: std), each
+    seed's pair as joined dots, the expert's mean return dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -119,6 +135,8 @@ def plot_results(summary: dict, path: Path) -> None:
         means = [r["mean_without_noise"], r["mean_with_noise"]]
         stds = [r["std_without_noise"], r["std_with_noise"]]
         ax.bar([0, 1], means, yerr=stds, capsize=6, color=["tab:gray", "tab:blue"])
+        for pair in zip(r["without_noise"], r["with_noise"], strict=True):
+            ax.plot([0, 1], pair, color="k", alpha=0.4, marker="o", markersize=3, linewidth=0.8)
         ax.axhline(r["expert_return_mean"], color="k", linestyle="--", linewidth=1, label="expert")
         ax.set_xticks([0, 1], ["BC", f"BC + noise\n(eta={r['eta']:g})"])
         p = "n/a" if r["p"] is None else f"{r['p']:.3g}"
@@ -126,7 +144,7 @@ def plot_results(summary: dict, path: Path) -> None:
         ax.set_ylabel("mean return")
     axes[0][0].legend(loc="best", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, format="png")
     plt.close(fig)
 
 
