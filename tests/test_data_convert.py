@@ -98,7 +98,7 @@ def _nan(src):
     fields[2] = "nan"
     lines[3] = ",".join(fields)
     path.write_text("\n".join(lines))
-    return path, "row 2, field 'tip.y'"
+    return path, f"row 2, field '{STATE_NAMES[1]}'"
 
 
 def _stacked(src, states=None, actions=None):
@@ -148,7 +148,7 @@ def _quat(src):
         t.actions[4, QUAT] *= 1.2
         return t
 
-    return _edit(src, edit), "row 4, field 'action.quat.w'"
+    return _edit(src, edit), f"row 4, field 'action.{ACTION_NAMES[QUAT.start]}'"
 
 
 def _not_increasing(src):

@@ -10,12 +10,13 @@ import pytest
 from lerobot_chopsticks.data.raw import read_raw, write_raw
 from lerobot_chopsticks.data.synthetic import synthetic_trajectory
 from lerobot_chopsticks.data.trajectory import (
+    ACTION_COLUMNS,
     EpisodeInfo,
     RawDataError,
     check_collection,
     validate_trajectory,
 )
-from lerobot_chopsticks.layout import QUAT
+from lerobot_chopsticks.layout import OBJECT, OPENING, QUAT, STATE_NAMES
 
 FPS = 100
 
@@ -57,11 +58,11 @@ def test_nan_and_inf_are_located():
     traj = synthetic_trajectory(0, length=20)
     traj.states[5, 1] = np.nan
     err = _error(_validate, traj)
-    assert (err.row, err.field) == (5, "tip.y") and "not finite" in str(err)
+    assert (err.row, err.field) == (5, STATE_NAMES[1]) and "not finite" in str(err)
     traj = synthetic_trajectory(0, length=20)
     traj.actions[7, 7] = np.inf
     err = _error(_validate, traj)
-    assert (err.row, err.field) == (7, "action.opening")
+    assert (err.row, err.field) == (7, ACTION_COLUMNS[OPENING])
 
 
 def test_wrong_dimensionality():
@@ -96,7 +97,7 @@ def test_quaternion_renormalised_within_tolerance_else_error():
     assert (fixed.actions[:, QUAT.start] >= 0).all()
     traj.states[9, QUAT] *= 1.01
     err = _error(_validate, traj)
-    assert (err.row, err.field) == (9, "quat.w") and "off unit norm" in str(err)
+    assert (err.row, err.field) == (9, STATE_NAMES[QUAT.start]) and "off unit norm" in str(err)
 
 
 def test_timestamps_not_increasing_or_off_grid():
@@ -138,12 +139,12 @@ def test_missing_columns_and_arrays(tmp_path):
     write_raw(traj, path, FPS)
     lines = path.read_text().splitlines()
     header = lines[0].split(",")
-    drop = header.index("action.opening")
+    drop = header.index(ACTION_COLUMNS[OPENING])
     path.write_text(
         "\n".join(",".join(f for j, f in enumerate(line.split(",")) if j != drop) for line in lines)
     )
     err = _error(read_raw, path)
-    assert err.field == "action.opening" and str(path) in str(err) and "missing column" in str(err)
+    assert err.field == ACTION_COLUMNS[OPENING] and str(path) in str(err) and "missing column" in str(err)
     npz = tmp_path / "t.npz"
     np.savez(npz, **{"observation.state": traj.states, "timestamp": traj.timestamps})
     assert _error(read_raw, npz).field == "action"
@@ -154,11 +155,11 @@ def test_column_npz_with_2d_column_or_short_column(tmp_path):
     path = tmp_path / "t.npz"
     write_raw(traj, path, FPS)
     arrays = dict(np.load(path))
-    np.savez(path, **{**arrays, "tip.z": arrays["tip.z"][:, None]})
-    assert _error(read_raw, path).field == "tip.z"
-    np.savez(path, **{**arrays, "object.x": arrays["object.x"][:7]})
+    np.savez(path, **{**arrays, STATE_NAMES[2]: arrays[STATE_NAMES[2]][:, None]})
+    assert _error(read_raw, path).field == STATE_NAMES[2]
+    np.savez(path, **{**arrays, STATE_NAMES[OBJECT.start]: arrays[STATE_NAMES[OBJECT.start]][:7]})
     err = _error(read_raw, path)
-    assert (err.row, err.field) == (7, "object.x")
+    assert (err.row, err.field) == (7, STATE_NAMES[OBJECT.start])
 
 
 def test_truncated_and_unreadable_files(tmp_path):
@@ -185,13 +186,13 @@ def test_csv_non_numeric_value_and_non_constant_metadata(tmp_path):
     path = tmp_path / "t.csv"
     write_raw(traj, path, FPS)
     lines = path.read_text().splitlines()
-    col = lines[0].split(",").index("quat.x")
+    col = lines[0].split(",").index(STATE_NAMES[QUAT.start + 1])
     fields = lines[4].split(",")
     fields[col] = "abc"
     lines[4] = ",".join(fields)
     path.write_text("\n".join(lines))
     err = _error(read_raw, path)
-    assert (err.row, err.field) == (3, "quat.x")  # line 5 of the file is frame 3
+    assert (err.row, err.field) == (3, STATE_NAMES[QUAT.start + 1])  # line 5 of the file is frame 3
     write_raw(replace(traj, info=replace(traj.info, object="cube")), path, FPS)
     lines = path.read_text().splitlines()
     lines[6] = lines[6].replace("cube", "ball20")

@@ -21,6 +21,7 @@ import numpy as np
 
 from lerobot_chopsticks.data.options import add_output_arguments, write_mode
 from lerobot_chopsticks.data.trajectory import EpisodeInfo, RawDataError, Trajectory
+from lerobot_chopsticks.envs import ChopsticksEnvConfig
 
 PAPER_EPISODES = 500  # successful demonstrations per object (paper, Appendix A)
 
@@ -42,15 +43,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seed-start", type=int, help="first env seed (default: 0, or after the largest seed when appending)"
     )
-    parser.add_argument("--placement", choices=("random", "grid"), default="random")
-    parser.add_argument(
-        "--model-error", type=float, default=1.0, help="scale of the seeded kinematic model error"
+    env_defaults = ChopsticksEnvConfig()
+    env = parser.add_argument_group("environment (fields of the EnvConfig 'chopsticks')")
+    env.add_argument("--placement", choices=("random", "grid"), default="random")
+    env.add_argument(
+        "--model-error", type=float, default=env_defaults.model_error, help="kinematic model error scale"
     )
-    parser.add_argument("--model-error-seed", type=int, default=0, help="which simulated 'physical robot'")
-    parser.add_argument(
-        "--actuation-noise", type=float, help="std of per-step joint-target noise (default: env's)"
+    env.add_argument(
+        "--model-error-seed", type=int, default=env_defaults.model_error_seed, help="which simulated robot"
     )
-    parser.add_argument("--max-episode-steps", type=int, default=1500)
+    env.add_argument(
+        "--actuation-noise", type=float, default=env_defaults.actuation_noise, help="joint-target noise std"
+    )
+    env.add_argument(
+        "--episode-length", type=int, default=env_defaults.episode_length, help="steps before a timeout"
+    )
+    env.add_argument("--observation-width", type=int, default=env_defaults.observation_width, help="--video")
+    env.add_argument(
+        "--observation-height", type=int, default=env_defaults.observation_height, help="--video"
+    )
     parser.add_argument(
         "--video", action="store_true", help="add the rendered 'front' camera as a video stream"
     )
@@ -66,22 +77,33 @@ class EpisodeResult:
     message: str = ""  # for "error": the exception the episode raised
 
 
+class EnvSetupError(RuntimeError):
+    """A worker could not build its env: every episode would fail, so collection stops."""
+
+
 _worker: tuple | None = None  # (env, expert, video) of this worker process
+_worker_error: str | None = None
 
 
-def _init_worker(task: str, env_kwargs: dict, video: bool) -> None:
-    global _worker
-    if video:
-        os.environ.setdefault("MUJOCO_GL", "egl")
-    from lerobot_chopsticks.sim.env import ChopsticksEnv
-    from lerobot_chopsticks.sim.expert import ScriptedExpert
+def _init_worker(gym_kwargs: dict, video: bool) -> None:
+    # An exception here would make multiprocessing respawn the worker forever; run_episode reports it.
+    global _worker, _worker_error
+    try:
+        if video:
+            os.environ.setdefault("MUJOCO_GL", "egl")
+        from lerobot_chopsticks.sim.env import ChopsticksEnv
+        from lerobot_chopsticks.sim.expert import ScriptedExpert
 
-    env = ChopsticksEnv(task=task, render_mode="rgb_array" if video else None, **env_kwargs)
-    _worker = (env, ScriptedExpert(task), video)
+        env = ChopsticksEnv(**gym_kwargs)
+        _worker = (env, ScriptedExpert(env.task), video)
+    except Exception as err:
+        _worker_error = f"{type(err).__name__}: {err}"
 
 
 def run_episode(seed: int) -> EpisodeResult:
     """One scripted-expert episode in this worker's env; the trajectory only if it succeeded."""
+    if _worker_error is not None:
+        raise EnvSetupError(f"the simulation could not start: {_worker_error}")
     try:
         return _episode(*_worker, seed)
     except Exception as err:  # a crashing episode is dropped and reported, not fatal
@@ -124,18 +146,19 @@ def _episode(env, expert, video: bool, seed: int) -> EpisodeResult:
     )
 
 
-def simulate(
-    task: str, seeds: range, workers: int, env_kwargs: dict, video: bool = False
-) -> Iterator[EpisodeResult]:
-    """Results of ``run_episode`` for ``seeds``, in seed order, from ``workers`` spawned processes.
+def simulate(seeds: range, workers: int, gym_kwargs: dict, video: bool = False) -> Iterator[EpisodeResult]:
+    """Results of ``run_episode`` for ``seeds``, in seed order, from ``workers`` processes.
 
     At most 2 episodes per worker are in flight, so the workers never run far ahead of the
     consumer; closing the iterator terminates them.
     """
     import multiprocessing
 
-    context = multiprocessing.get_context("spawn")  # no fork of a parent holding threads
-    with context.Pool(workers, initializer=_init_worker, initargs=(task, env_kwargs, video)) as pool:
+    # Workers fork from a fresh single-threaded server that has imported this module (and so
+    # LeRobot and torch) once; the sim itself is imported per worker, after MUJOCO_GL is set.
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload([__name__])
+    with context.Pool(workers, initializer=_init_worker, initargs=(gym_kwargs, video)) as pool:
         pending: deque = deque()
         seed_iter = iter(seeds)
         while True:
@@ -196,14 +219,16 @@ def run(args: argparse.Namespace) -> int:
         existing_seeds = [i.seed for i in read_episode_infos(args.root)] if mode == "append" else []
         seed_start = max(existing_seeds, default=-1) + 1
     max_attempts = args.max_attempts or 3 * args.episodes + 10
-    env_kwargs = {
-        "placement": args.placement,
-        "model_error": args.model_error,
-        "model_error_seed": args.model_error_seed,
-        "max_episode_steps": args.max_episode_steps,
-    }
-    if args.actuation_noise is not None:
-        env_kwargs["actuation_noise"] = args.actuation_noise
+    env_config = ChopsticksEnvConfig(
+        task=args.task,
+        placement=args.placement,
+        model_error=args.model_error,
+        model_error_seed=args.model_error_seed,
+        actuation_noise=args.actuation_noise,
+        episode_length=args.episode_length,
+        observation_width=args.observation_width,
+        observation_height=args.observation_height,
+    )
 
     dropped: Counter = Counter()
     bar = tqdm(total=args.episodes, unit="ep", desc=f"collect {args.task}", disable=args.no_progress)
@@ -215,26 +240,27 @@ def run(args: argparse.Namespace) -> int:
         successes = attempts - sum(dropped.values())
         bar.set_postfix(success=f"{successes / attempts:.0%}", dropped=sum(dropped.values()), refresh=False)
 
-    results = simulate(
-        args.task, range(seed_start, seed_start + max_attempts), args.workers, env_kwargs, args.video
-    )
+    seeds = range(seed_start, seed_start + max_attempts)
+    results = simulate(seeds, args.workers, env_config.gym_kwargs, args.video)
     trajectories = successful_trajectories(results, args.episodes, dropped, on_result)
+    summary = None
     try:
         summary = write_dataset(
             trajectories, args.root, args.repo_id, args.task, mode, on_episode=lambda _: bar.update(1)
         )
-    except (FileExistsError, FileNotFoundError, ValueError) as err:
+    except (FileExistsError, FileNotFoundError, ValueError, EnvSetupError) as err:
         print(str(err), file=sys.stderr)
-        return 1
     finally:
         results.close()  # stops the workers
         bar.close()
     reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(dropped.items())) or "none"
     print(
-        f"kept {summary.episodes_written} of {attempts} episodes (seeds from {seed_start}), dropped "
-        f"{sum(dropped.values())} ({reasons}); {summary.root} holds {summary.total_episodes} episodes "
-        f"({summary.total_frames} frames)"
+        f"simulated {attempts} episodes (seeds from {seed_start}): kept "
+        f"{summary.episodes_written if summary else 0}, dropped {sum(dropped.values())} ({reasons})"
     )
+    if summary is None:
+        return 1
+    print(f"{summary.root} holds {summary.total_episodes} episodes ({summary.total_frames} frames)")
     if args.push_to_hub:
         push_dataset(summary.root, args.repo_id, private=args.private)
         print(f"pushed to https://huggingface.co/datasets/{args.repo_id}")
