@@ -47,15 +47,15 @@ def test_switches_to_knn_exactly_at_alpha(trained, dataset):
     policy.prepare()
     state = pre({OBS_STATE: noisy_states(dataset)[5]})[OBS_STATE]
     history = state[:, None].expand(1, policy.config.knn.n_history, 11)
-    dist, rows = policy.index.query(pose_features(history, policy.config.knn), policy.config.knn.k)
-    mean = np.float32(dist.mean())
+    dist, rows = policy.index.query(pose_features(history.numpy(), policy.config.knn), policy.config.knn.k)
+    mean = dist.mean()
     knn_action, bc_action = policy.index.vote(dist, rows), policy.network(state)
     assert not torch.allclose(knn_action, bc_action)
     try:
         policy.config.alpha = float(mean)  # not below alpha: k-NN
         action, used = policy.act(history)
         assert used.item() and torch.equal(action, knn_action)
-        policy.config.alpha = float(np.nextafter(mean, np.float32(np.inf)))  # just below: BC
+        policy.config.alpha = float(np.nextafter(mean, np.inf))  # just below: BC
         action, used = policy.act(history)
         assert not used.item() and torch.equal(action, bc_action)
     finally:

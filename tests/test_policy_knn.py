@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 from lerobot.configs import FeatureType, PolicyFeature
@@ -42,7 +43,8 @@ def test_feature_distance_is_the_weighted_pose_difference():
         n_history=3, position_weight=7.0, rotation_weight=3.0, opening_weight=2.0, object_weight=5.0
     )
     a, b = torch.randn(2, 6, 3, 11, dtype=torch.float64).unbind(0)
-    distance = (pose_features(a, settings).double() - pose_features(b, settings).double()).square().sum(-1)
+    distance = torch.from_numpy(pose_features(a.numpy(), settings) - pose_features(b.numpy(), settings))
+    distance = distance.square().sum(-1)
     expected = (
         7.0 * (a[..., POS] - b[..., POS]).square().sum(-1).sum(-1)
         + 3.0 * rotation_difference(a[..., QUAT], b[..., QUAT]).sum(-1)
@@ -116,11 +118,11 @@ def test_vote_weights_by_inverse_distance_and_aligns_quaternion_signs():
             torch.cat([torch.tensor([3.0, 0.0, 0.0]), -q, torch.tensor([0.4])]),
         ]
     )
-    action = index.vote(torch.tensor([[1.0, 2.0]]), torch.tensor([[0, 1]]))[0]
+    action = index.vote(np.array([[1.0, 2.0]]), np.array([[0, 1]]))[0]
     torch.testing.assert_close(action[POS], torch.tensor([1.0, 0.0, 0.0]))  # weights 2/3, 1/3
     torch.testing.assert_close(action[QUAT], q)
     torch.testing.assert_close(action[OPENING], torch.tensor(0.2))
-    exact = index.vote(torch.tensor([[0.0, 2.0]]), torch.tensor([[1, 0]]))[0]
+    exact = index.vote(np.array([[0.0, 2.0]]), np.array([[1, 0]]))[0]
     torch.testing.assert_close(exact, index.actions[1])  # an exact match is returned as stored
 
 
@@ -136,7 +138,7 @@ def test_history_rows_of_an_incomplete_index_use_the_next_indexed_frame():
 
 def test_an_empty_index_and_an_eval_loss_are_refused():
     with pytest.raises(RuntimeError, match="empty"):
-        KnnIndex(KnnSettings()).query(torch.zeros(1, 42), k=3)
+        KnnIndex(KnnSettings()).query(np.zeros((1, 42)), k=3)
     features = {
         "input_features": {OBS_STATE: PolicyFeature(FeatureType.STATE, (11,))},
         "output_features": {ACTION: PolicyFeature(FeatureType.ACTION, (8,))},

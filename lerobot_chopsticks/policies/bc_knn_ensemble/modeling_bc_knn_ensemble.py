@@ -15,6 +15,7 @@ appends them to ``episode_reports``.
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 from typing import Any
 
@@ -57,13 +58,13 @@ class BCKnnEnsemblePolicy(PreTrainedPolicy):
         self.network = BCNetwork(config.bc.hidden_dims)
         self.register_buffer("noise_dims", noise_dims_mask(config.bc.noise_dims), persistent=False)
         self.index = KnnIndex(config.knn)
-        self.register_buffer("calibrated_alpha", torch.tensor(float("nan")))
+        self.register_buffer("calibrated_alpha", torch.tensor(float("nan"), dtype=torch.float64))
         self.history = StateHistory(config.knn.n_history)
         self.episode_reports: list[dict[str, float]] = []
         self._steps = 0
-        self._knn_steps: Tensor | None = None
-        self._switches: Tensor | None = None
-        self._used_knn: Tensor | None = None
+        self._knn_steps: np.ndarray | None = None
+        self._switches: np.ndarray | None = None
+        self._used_knn: np.ndarray | None = None
         if dataset_meta is not None:
             self.network.set_state_stats(frame_state_stats(dataset_meta, config.frame))
 
@@ -73,7 +74,7 @@ class BCKnnEnsemblePolicy(PreTrainedPolicy):
     def prepare(self) -> None:
         """Finalise the index and, if it changed and ``alpha`` is not fixed, calibrate ``alpha`` on it."""
         changed = self.index.finalize()
-        if self.config.alpha is None and (changed or not torch.isfinite(self.calibrated_alpha)):
+        if self.config.alpha is None and (changed or not math.isfinite(self.calibrated_alpha.item())):
             distances = self.index.held_out_distances(
                 self.config.knn.k, self.config.alpha_holdout_fraction, CALIBRATION_QUERIES
             )
@@ -90,12 +91,15 @@ class BCKnnEnsemblePolicy(PreTrainedPolicy):
         """The threshold in use: the config's, else the calibrated one."""
         return self.config.alpha if self.config.alpha is not None else float(self.calibrated_alpha)
 
-    def act(self, history: Tensor) -> tuple[Tensor, Tensor]:
+    def act(self, history: Tensor) -> tuple[Tensor, np.ndarray]:
         """Actions (B, 8) and whether each came from the k-NN (B,), for histories (B, n_history, 11)."""
-        dist, rows = self.index.query(pose_features(history, self.config.knn), self.config.knn.k)
+        dist, rows = self.index.query(
+            pose_features(history.cpu().numpy(), self.config.knn), self.config.knn.k
+        )
         use_knn = dist.mean(-1) >= self.alpha
         bc_action = self.network(history[:, -1])
-        return torch.where(use_knn.unsqueeze(-1), self.index.vote(dist, rows), bc_action), use_knn
+        mask = torch.from_numpy(use_knn[:, None]).to(history.device)
+        return torch.where(mask, self.index.vote(dist, rows), bc_action), use_knn
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
         """The BC loss (with noise in training mode); in training mode it also indexes the batch.
@@ -117,14 +121,14 @@ class BCKnnEnsemblePolicy(PreTrainedPolicy):
         self.prepare()
         self.network.check_state_stats()
         action, use_knn = self.act(self.history.push(batch[OBS_STATE]))
-        self._count(use_knn.cpu())
+        self._count(use_knn)
         return action
 
-    def _count(self, use_knn: Tensor) -> None:
+    def _count(self, use_knn: np.ndarray) -> None:
         if self._knn_steps is None:
-            self._knn_steps = torch.zeros(use_knn.shape[0], dtype=torch.long)
-            self._switches = torch.zeros_like(self._knn_steps)
-            self._used_knn = torch.zeros_like(use_knn)
+            self._knn_steps = np.zeros(use_knn.shape[0], dtype=np.int64)
+            self._switches = np.zeros_like(self._knn_steps)
+            self._used_knn = np.zeros_like(use_knn)
         self._knn_steps += use_knn
         self._switches += use_knn & ~self._used_knn
         self._used_knn = use_knn

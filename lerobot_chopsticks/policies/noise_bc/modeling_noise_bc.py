@@ -59,17 +59,26 @@ class BCNetwork(nn.Module):
         self.register_buffer("state_mean", torch.full((STATE_DIM,), float("nan")))
         self.register_buffer("state_std", torch.full((STATE_DIM,), float("nan")))
         self.mlp = build_mlp(STATE_DIM, ACTION_DIM, hidden_dims)
+        self._stats_checked = False  # the check costs more than the network at batch 1
 
     def set_state_stats(self, stats: dict[str, np.ndarray]) -> None:
         self.state_mean.copy_(torch.as_tensor(stats["mean"], dtype=torch.float32))
         self.state_std.copy_(torch.as_tensor(stats["std"], dtype=torch.float32))
+        self._stats_checked = False
+
+    def _load_from_state_dict(self, *args: Any, **kwargs: Any) -> None:
+        self._stats_checked = False
+        super()._load_from_state_dict(*args, **kwargs)
 
     def check_state_stats(self) -> None:
+        if self._stats_checked:
+            return
         if not (torch.isfinite(self.state_mean).all() and torch.isfinite(self.state_std).all()):
             raise RuntimeError(
                 "the BC network has no state statistics: build the policy from a dataset "
                 "(make_policy(cfg, ds_meta=...)) or load a trained checkpoint (from_pretrained)"
             )
+        self._stats_checked = True
 
     def forward(self, state: Tensor) -> Tensor:
         scale = torch.where(self.state_std > MIN_STD, self.state_std, torch.ones_like(self.state_std))
