@@ -320,3 +320,25 @@ def test_writer_output_equals_lerobots_plain_recording_path(tmp_path):
         assert json.loads((tmp_path / "ours" / rel).read_text()) == json.loads(
             (tmp_path / "plain" / rel).read_text()
         )
+
+
+def test_append_to_a_dataset_recorded_without_our_metadata(tmp_path):
+    """A dataset written by plain LeRobot (as lerobot-record writes it) takes converted episodes."""
+    from lerobot_chopsticks.data.features import dataset_features
+
+    root = tmp_path / "recorded"
+    recorded = LeRobotDataset.create(
+        REPO, FPS, dataset_features(), root=root, robot_type="chopsticks", use_videos=False
+    )
+    traj = synthetic_trajectory(7, length=15)
+    for state, action in zip(traj.states.astype(np.float32), traj.actions.astype(np.float32), strict=True):
+        recorded.add_frame({"observation.state": state, "action": action, "task": task_string("ball14")})
+    recorded.save_episode()
+    recorded.finalize()
+    make_raw(tmp_path / "raw", seeds=(0,), suffixes=(".csv",))
+    assert convert(tmp_path / "raw", root, "--append") == 0
+    assert [(i.trajectory_id, i.object) for i in read_episode_infos(root)] == [
+        ("episode_0", ""),
+        ("synthetic_0", "ball14"),
+    ]
+    assert LeRobotDataset(REPO, root=root).meta.episodes[1]["trajectory_id"] == "synthetic_0"

@@ -201,6 +201,16 @@ def test_csv_non_numeric_value_and_non_constant_metadata(tmp_path):
     assert (err.row, err.field) == (5, "object") and "constant" in str(err)
 
 
+def test_csv_repeated_column(tmp_path):
+    path = tmp_path / "t.csv"
+    write_raw(synthetic_trajectory(0, length=5), path, FPS)
+    lines = path.read_text().splitlines()
+    lines = [line + "," + line.split(",")[1] for line in lines]  # the first state column again
+    path.write_text("\n".join(lines))
+    err = _error(read_raw, path)
+    assert err.field == STATE_NAMES[0] and "more than once" in str(err)
+
+
 def test_unknown_suffix(tmp_path):
     path = tmp_path / "t.h5"
     path.write_bytes(b"")

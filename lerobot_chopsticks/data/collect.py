@@ -187,7 +187,7 @@ def successful_trajectories(
             try:
                 trajectory = validate_trajectory(trajectory, FPS)
             except RawDataError as err:
-                print(f"dropped invalid episode: {err}", file=sys.stderr)
+                print(f"seed {result.seed}: dropped invalid episode: {err}", file=sys.stderr)
                 dropped["invalid"] += 1
                 trajectory = None
         if on_result is not None:

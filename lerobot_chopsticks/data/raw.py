@@ -131,6 +131,9 @@ def _read_csv(path: Path, source: str, default_id: str) -> Trajectory:
     if not rows:
         raise RawDataError(source, "empty file (no header row)")
     header, body = [name.strip() for name in rows[0]], rows[1:]
+    repeated = sorted({name for name in header if header.count(name) > 1})
+    if repeated:
+        raise RawDataError(source, "column appears more than once in the header", field=repeated[0])
     for row, fields in enumerate(body):
         if len(fields) != len(header):
             raise RawDataError(

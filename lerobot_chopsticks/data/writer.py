@@ -66,15 +66,23 @@ def is_dataset(root: Path) -> bool:
     return (Path(root) / "meta" / "info.json").is_file()
 
 
+def _unknown_episode(episode_index: int) -> EpisodeInfo:
+    """Metadata of an episode written by another tool (e.g. lerobot-record) without our columns."""
+    return EpisodeInfo(trajectory_id=f"episode_{episode_index}", object="")
+
+
 def read_episode_infos(root: Path) -> list[EpisodeInfo]:
     """The per-episode metadata of the dataset at ``root``, in episode order."""
-    tables = [pq.read_table(p) for p in sorted((Path(root) / EPISODES_DIR).glob("*/*.parquet"))]
-    if not tables:
-        return []
-    table = pa.concat_tables([t.select(["episode_index", *EPISODE_COLUMNS]) for t in tables])
-    table = table.sort_by("episode_index")
-    rows = table.select(list(EPISODE_COLUMNS)).to_pylist()
-    return [EpisodeInfo(**row) for row in rows]
+    infos: dict[int, EpisodeInfo] = {}
+    for path in sorted((Path(root) / EPISODES_DIR).glob("*/*.parquet")):
+        table = pq.read_table(path)
+        indices = table.column("episode_index").to_pylist()
+        if set(EPISODE_COLUMNS) <= set(table.column_names):
+            rows = table.select(list(EPISODE_COLUMNS)).to_pylist()
+            infos.update((i, EpisodeInfo(**row)) for i, row in zip(indices, rows, strict=True))
+        else:
+            infos.update((i, _unknown_episode(i)) for i in indices)
+    return [infos[i] for i in sorted(infos)]
 
 
 def _comparable(features: dict) -> dict:
@@ -109,10 +117,7 @@ def _add_episode_columns(root: Path, infos: dict[int, EpisodeInfo]) -> None:
         table = pq.read_table(path)
         if set(EPISODE_COLUMNS) <= set(table.column_names):
             continue
-        rows = [
-            infos.get(i, EpisodeInfo(trajectory_id=f"episode_{i}", object=""))
-            for i in table.column("episode_index").to_pylist()
-        ]
+        rows = [infos.get(i) or _unknown_episode(i) for i in table.column("episode_index").to_pylist()]
         for name, arrow_type in EPISODE_COLUMNS.items():
             table = table.append_column(name, pa.array([getattr(r, name) for r in rows], arrow_type))
         pq.write_table(table, path)
