@@ -1,5 +1,5 @@
 """Noise injection on standard gymnasium MuJoCo tasks (paper Fig. 5): experts, BC, paired t-test."""
 
-from lerobot_chopsticks.noise_gym.experiment import run_noise_experiment
+from lerobot_chopsticks.noise_gym.experiment import PRESETS, TASKS, run_noise_experiment
 
-__all__ = ["run_noise_experiment"]
+__all__ = ["PRESETS", "TASKS", "run_noise_experiment"]

@@ -4,6 +4,10 @@ The paper's MuJoCo demonstrations came from RL agents that cannot be downloaded 
 demonstrators are written out: LQR on a linearisation taken from MuJoCo itself for the
 pendulums, inverse kinematics plus joint PD for Reacher. Every expert maps a batch of
 observations (N, obs_dim) to a batch of actions (N, act_dim) inside the action bounds.
+
+Pusher-v5 has no expert: only the three wrist capsules collide, and for objects near the arm's
+base the pose behind the object (fork level with the table, facing the goal) is outside the
+arm's joint limits, so a scripted push fails on many seeds; it would need an RL or MPC expert.
 """
 
 from __future__ import annotations
@@ -54,8 +58,12 @@ class LQRExpert:
         P = solve_discrete_are(A, B, Q, R)
         self.gain = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
         self.to_state = to_state
-        space = gym.spec(env_id).make().action_space
-        self.low, self.high = space.low.astype(np.float64), space.high.astype(np.float64)
+        env = gym.make(env_id)
+        self.low, self.high = (
+            env.action_space.low.astype(np.float64),
+            env.action_space.high.astype(np.float64),
+        )
+        env.close()
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return np.clip(-self.to_state(obs) @ self.gain.T, self.low, self.high)
@@ -74,8 +82,10 @@ def _double_pendulum_state(obs: np.ndarray) -> np.ndarray:
 class ReacherExpert:
     """Two-link inverse kinematics to the target, then joint-space PD.
 
-    The elbow branch nearer the current elbow angle is chosen, so the arm never swings
-    through a far solution; the base joint is unbounded, hence the wrapped error.
+    The elbow branch on the side of the current elbow angle is chosen, so the arm never swings
+    through a far solution; the base joint is unbounded, hence the wrapped error. The gains
+    come from a grid search on env seeds 1000-1029 (mean return -3.98 there), which neither
+    the demonstrations nor the evaluation episodes use.
     """
 
     # link lengths: body0 -> body1 0.1, body1 -> fingertip 0.11 (reacher.xml)
