@@ -86,7 +86,7 @@ def read_episode_infos(root: Path) -> list[EpisodeInfo]:
 
 
 def _comparable(features: dict) -> dict:
-    """Features without LeRobot's defaults and video encoder info; shapes as tuples."""
+    """(dtype, shape, names) of each feature but LeRobot's defaults: no video info, shapes as tuples."""
     return {
         key: (ft["dtype"], tuple(ft["shape"]), list(ft["names"]) if ft["names"] else None)
         for key, ft in features.items()
@@ -94,20 +94,21 @@ def _comparable(features: dict) -> dict:
     }
 
 
-def check_appendable(root: Path, camera_shape: tuple[int, int, int] | None, object_name: str) -> None:
+def check_appendable(
+    meta: LeRobotDatasetMetadata, camera_shape: tuple[int, int, int] | None, object_name: str
+) -> None:
     """Raise ValueError unless trajectories of ``object_name`` with these features can be appended."""
-    meta = LeRobotDatasetMetadata(repo_id="local/append-check", root=root)
     expected = _comparable(dataset_features(camera_shape))
     if meta.fps != FPS or _comparable(meta.features) != expected:
         raise ValueError(
-            f"{root}: cannot append, the dataset has fps {meta.fps} and features {_comparable(meta.features)}, "
+            f"cannot append, the dataset has fps {meta.fps} and features {_comparable(meta.features)}, "
             f"the new trajectories fps {FPS} and features {expected}"
         )
     task = task_string(object_name)
     existing = set(meta.tasks.index) if meta.tasks is not None else set()
     if existing - {task}:
         raise ValueError(
-            f"{root}: cannot append object '{object_name}' (task '{task}') to a dataset of tasks {sorted(existing)}"
+            f"cannot append object '{object_name}' (task '{task}') to a dataset of tasks {sorted(existing)}"
         )
 
 
@@ -160,6 +161,32 @@ def _move_into_place(work: Path, root: Path, staging: Path) -> None:
         work.rename(root)
 
 
+def _check_target(root: Path, mode: str) -> None:
+    if mode not in ("create", "overwrite", "append"):
+        raise ValueError(f"mode must be create, overwrite or append, not {mode!r}")
+    exists = root.exists() and any(root.iterdir())
+    if exists and mode == "create":
+        raise DatasetExistsError(
+            f"{root} already exists; pass --overwrite to replace it or --append to add to it"
+        )
+    if mode == "append" and not is_dataset(root):
+        raise FileNotFoundError(f"{root}: no LeRobotDataset to append to")
+    if exists and mode == "overwrite" and not is_dataset(root):
+        raise DatasetExistsError(f"{root} exists and is not a LeRobotDataset; refusing to overwrite it")
+
+
+def _open(work: Path, repo_id: str, first: Trajectory, resumed: LeRobotDataset | None) -> LeRobotDataset:
+    """The dataset that takes ``first``: ``resumed`` if its features and task match, else a new one."""
+    camera_shape = None if first.images is None else tuple(first.images.shape[1:])
+    if resumed is not None:
+        check_appendable(resumed.meta, camera_shape, first.info.object)
+        return resumed
+    features = dataset_features(camera_shape)
+    return LeRobotDataset.create(
+        repo_id, FPS, features, root=work, robot_type=ROBOT_TYPE, use_videos=camera_shape is not None
+    )
+
+
 def write_dataset(
     trajectories: Iterable[Trajectory],
     root: Path,
@@ -176,52 +203,33 @@ def write_dataset(
     ``on_episode`` is called after each saved episode. Raises ValueError when nothing is written.
     """
     root = Path(root).resolve()
-    if mode not in ("create", "overwrite", "append"):
-        raise ValueError(f"mode must be create, overwrite or append, not {mode!r}")
-    exists = root.exists() and any(root.iterdir())
-    if exists and mode == "create":
-        raise DatasetExistsError(
-            f"{root} already exists; pass --overwrite to replace it or --append to add to it"
-        )
-    if mode == "append" and not is_dataset(root):
-        raise FileNotFoundError(f"{root}: no LeRobotDataset to append to")
-    if exists and not is_dataset(root) and mode == "overwrite":
-        raise DatasetExistsError(f"{root} exists and is not a LeRobotDataset; refusing to overwrite it")
+    _check_target(root, mode)
     task = task_string(object_name)
     root.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.staging-", dir=root.parent))
     work = staging / "dataset"
-    dataset = None
+    resumed = dataset = None
     infos: dict[int, EpisodeInfo] = {}  # new episode index -> its metadata
     frames = 0
     try:
         if mode == "append":
             shutil.copytree(root, work)
-            dataset = LeRobotDataset.resume(repo_id, root=work)
+            resumed = LeRobotDataset.resume(repo_id, root=work)
         with _skip_noop_image_embedding():
             for traj in trajectories:
                 if traj.info.object != object_name:
-                    raise ValueError(
-                        f"{traj.info.source}: object '{traj.info.object}', dataset of '{object_name}'"
-                    )
-                camera_shape = None if traj.images is None else tuple(traj.images.shape[1:])
+                    raise ValueError(f"{traj.info.source}: object '{traj.info.object}', not '{object_name}'")
                 if dataset is None:
-                    dataset = LeRobotDataset.create(
-                        repo_id,
-                        FPS,
-                        dataset_features(camera_shape),
-                        root=work,
-                        robot_type=ROBOT_TYPE,
-                        use_videos=camera_shape is not None,
-                    )
-                elif not infos and mode == "append":
-                    check_appendable(work, camera_shape, object_name)
+                    try:
+                        dataset = _open(work, repo_id, traj, resumed)
+                    except ValueError as err:
+                        raise ValueError(f"{root}: {err}") from None
                 _save_episode(dataset, traj, task)
                 infos[dataset.meta.total_episodes - 1] = traj.info
                 frames += len(traj)
                 if on_episode is not None:
                     on_episode(traj)
-            if not infos:
+            if dataset is None:
                 raise ValueError("no valid trajectory to write; nothing was written")
             dataset.finalize()
         _add_episode_columns(work, infos)
@@ -230,9 +238,10 @@ def write_dataset(
         )
         _move_into_place(work, root, staging)
     except BaseException:
-        if dataset is not None:  # close LeRobot's writers now, not in __del__ after the cleanup
+        opened = dataset if dataset is not None else resumed
+        if opened is not None:  # close LeRobot's writers now, not in __del__ after the cleanup
             with contextlib.suppress(Exception):
-                dataset.finalize()
+                opened.finalize()
         raise
     finally:
         shutil.rmtree(staging, ignore_errors=True)
