@@ -137,7 +137,7 @@ def replay_demonstrations(
     from lerobot_chopsticks.sim.env import ChopsticksEnv
 
     infos = read_episode_infos(dataset_root)[:trials]
-    frames = LeRobotDataset(repo_id=dataset_root.name, root=dataset_root).hf_dataset.with_format("numpy")
+    frames = LeRobotDataset(repo_id=dataset_root.name, root=dataset_root).hf_dataset.with_format("numpy")[:]
     episode_index, all_states, all_actions = frames["episode_index"], frames[OBS_STATE], frames[ACTION]
     env = ChopsticksEnv(
         task,

@@ -17,11 +17,11 @@ import json
 import multiprocessing
 import os
 import shutil
-import subprocess
 import sys
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -40,9 +40,7 @@ class Scale:
     bc_steps: int  # lerobot-train steps of the networks (k-NN indexing takes one pass)
     episode_length: int  # evaluation time limit, steps at 100 Hz
     trials: int  # grid trials per row and object (25 visit every cell once)
-    gym_demos: int  # noise_gym: demonstration episodes per task
-    gym_steps: int  # noise_gym: BC training steps per agent
-    gym_eval_episodes: int
+    noise_gym: str  # size preset of the noise_gym experiment (lerobot_chopsticks.noise_gym.PRESETS)
 
 
 SCALES = {
@@ -52,9 +50,7 @@ SCALES = {
         bc_steps=20000,
         episode_length=1500,
         trials=25,
-        gym_demos=10,
-        gym_steps=3000,
-        gym_eval_episodes=20,
+        noise_gym="full",
     ),
     # Every row and object, few demonstrations and training steps: minutes, not hours.
     "quick": Scale(
@@ -62,14 +58,10 @@ SCALES = {
         bc_steps=1500,
         episode_length=1000,
         trials=25,
-        gym_demos=4,
-        gym_steps=800,
-        gym_eval_episodes=5,
+        noise_gym="quick",
     ),
     # The test suite's end-to-end run: seconds per stage.
-    "tiny": Scale(
-        demos=2, bc_steps=20, episode_length=150, trials=2, gym_demos=1, gym_steps=20, gym_eval_episodes=1
-    ),
+    "tiny": Scale(demos=2, bc_steps=20, episode_length=150, trials=2, noise_gym="tiny"),
 }
 
 
@@ -136,10 +128,9 @@ def collect(out: Path, obj: str, scale: Scale, workers: int) -> dict:
     return {"demos": scale.demos}
 
 
-def train_command(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> list[str]:
-    """The ``lerobot-train`` call of one agent: the config file, the dataset and the sizes."""
+def train_args(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> list[str]:
+    """The ``lerobot-train`` arguments of one agent: its config file, the dataset and the sizes."""
     return [
-        str(Path(sys.executable).with_name("lerobot-train")),
         f"--config_path={configs / f'{agent}.json'}",
         f"--dataset.repo_id=local/chopsticks_{obj}",
         f"--dataset.root={dataset_dir(out, obj)}",
@@ -150,29 +141,57 @@ def train_command(out: Path, agent: str, obj: str, scale: Scale, configs: Path) 
     ]
 
 
-def train(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> dict:
-    log = out / "logs" / f"train_{agent}_{obj}.log"
+@contextmanager
+def _output_to(log: Path):
+    """Send this process's stdout and stderr (file descriptors included) to ``log``."""
     log.parent.mkdir(parents=True, exist_ok=True)
-    cmd = train_command(out, agent, obj, scale, configs)
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
     with log.open("w") as f:
-        f.write(" ".join(cmd) + "\n")
-        f.flush()
-        result = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, env=env, check=False)
-    if result.returncode != 0 or not pretrained_path(out, agent, obj).is_dir():
-        raise RuntimeError(f"lerobot-train of {agent} on {obj} failed (exit {result.returncode}); see {log}")
-    return {"command": cmd}
+        os.dup2(f.fileno(), 1)
+        os.dup2(f.fileno(), 2)
+        try:
+            yield
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+
+
+def train(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> dict:
+    """``lerobot-train`` itself (its ``main``), run in this worker process so that the imports
+    are paid once per worker, not once per agent; its log goes to ``logs/``."""
+    from lerobot.scripts import lerobot_train
+
+    args = train_args(out, agent, obj, scale, configs)
+    log = out / "logs" / f"train_{agent}_{obj}.log"
+    argv = sys.argv
+    try:
+        with _output_to(log):
+            print("lerobot-train " + " ".join(args), flush=True)
+            sys.argv = ["lerobot-train", *args]
+            lerobot_train.main()
+    finally:
+        sys.argv = argv
+    if not pretrained_path(out, agent, obj).is_dir():
+        raise RuntimeError(f"lerobot-train of {agent} on {obj} wrote no checkpoint; see {log}")
+    return {"command": "lerobot-train " + " ".join(args)}
 
 
 def evaluate(out: Path, row: str, obj: str, scale: Scale) -> dict:
     """Evaluate one row on one object; writes eval/<row>/<obj>.json and the visited states (.npy)."""
     from lerobot_chopsticks.reproduce.evaluate import evaluate_policy, replay_demonstrations
 
-    if row == "replay":
-        result = replay_demonstrations(obj, dataset_dir(out, obj), scale.trials, scale.episode_length)
-    else:
-        path = None if row == "expert" else pretrained_path(out, row, obj)
-        result = evaluate_policy(obj, path, scale.trials, scale.episode_length)
+    with _output_to(out / "logs" / f"eval_{row}_{obj}.log"):
+        if row == "replay":
+            result = replay_demonstrations(obj, dataset_dir(out, obj), scale.trials, scale.episode_length)
+        else:
+            path = None if row == "expert" else pretrained_path(out, row, obj)
+            result = evaluate_policy(obj, path, scale.trials, scale.episode_length)
     target = out / "eval" / row
     target.mkdir(parents=True, exist_ok=True)
     np.save(target / f"{obj}_states.npy", result.states.astype(np.float32))
@@ -195,7 +214,7 @@ def report(out: Path) -> str:
     demo_states = {
         obj: LeRobotDataset(
             repo_id=f"local/chopsticks_{obj}", root=dataset_dir(out, obj)
-        ).hf_dataset.with_format("numpy")[OBS_STATE]
+        ).hf_dataset.with_format("numpy")[:][OBS_STATE]
         for obj in OBJECTS
     }
     states = {
@@ -208,44 +227,36 @@ def report(out: Path) -> str:
 
 
 def noise_gym(out: Path, scale: Scale) -> dict:
-    from lerobot_chopsticks.noise_gym.experiment import run_noise_experiment
+    from lerobot_chopsticks.noise_gym import PRESETS, run_noise_experiment
 
-    result = run_noise_experiment(
-        out / "noise_gym",
-        n_demos=scale.gym_demos,
-        train_steps=scale.gym_steps,
-        n_eval_episodes=scale.gym_eval_episodes,
-    )
-    return {"tasks": sorted(result.get("tasks", result))}
+    result = run_noise_experiment(out / "noise_gym", **PRESETS[scale.noise_gym])
+    return {"tasks": sorted(result["tasks"])}
 
 
 # --------------------------------------------------------------------------------------- driver
-def _parallel(
-    jobs: list[tuple[str, Callable[[], dict | None]]], stages: Stages, workers: int, desc: str, outputs
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)  # one process per core; the networks are tiny
+
+
+def _run_jobs(
+    pool: ProcessPoolExecutor, stages: Stages, jobs: list[tuple[str, Callable, tuple]], desc: str
 ) -> None:
-    """Run the not-yet-done jobs, ``workers`` at a time, with a progress bar."""
+    """Run the jobs ``(stage name, function, args)`` not done yet on ``pool``, with a progress bar.
+
+    A job's record is written here, once its result is back: a job that dies leaves none.
+    """
     from tqdm import tqdm
 
-    todo = [(name, fn) for name, fn in jobs if not stages.done(name)]
-    with tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="job") as bar:
-        if not todo:
-            return
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(stages.run, name, fn, outputs(name)): name for name, fn in todo}
-            for future in futures:
-                future.result()
-                bar.update(1)
-                bar.set_postfix_str(futures[future])
-
-
-def _in_process(fn: Callable, *args) -> Callable[[], dict]:
-    """A job that runs ``fn(*args)`` in a fresh process (one simulation per core)."""
-
-    def job() -> dict:
-        with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
-            return pool.submit(fn, *args).result()
-
-    return job
+    todo = [job for job in jobs if not stages.done(job[0])]
+    with tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="job", file=sys.stdout) as bar:
+        started = {pool.submit(fn, *args): (name, time.perf_counter()) for name, fn, args in todo}
+        for future in as_completed(started):
+            name, t0 = started[future]
+            stages.finish(name, time.perf_counter() - t0, **(future.result() or {}))
+            bar.set_postfix_str(name)
+            bar.update(1)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -262,18 +273,16 @@ def run(args: argparse.Namespace) -> int:
         )
 
     train_jobs = [
-        (f"train:{agent}:{obj}", lambda a=agent, o=obj: train(out, a, o, scale, args.configs))
-        for agent in AGENTS
-        for obj in OBJECTS
+        (f"train:{a}:{o}", train, (out, a, o, scale, args.configs)) for a in AGENTS for o in OBJECTS
     ]
-    _parallel(train_jobs, stages, args.workers, "train", lambda name: [policy_dir(out, *name.split(":")[1:])])
-
-    eval_jobs = [
-        (f"eval:{row}:{obj}", _in_process(evaluate, out, row, obj, scale))
-        for row, _ in ROWS
-        for obj in OBJECTS
-    ]
-    _parallel(eval_jobs, stages, args.workers, "evaluate", lambda name: [])
+    eval_jobs = [(f"eval:{row}:{o}", evaluate, (out, row, o, scale)) for row, _ in ROWS for o in OBJECTS]
+    for name, *_ in train_jobs:
+        if not stages.done(name):  # an interrupted training restarts from scratch
+            shutil.rmtree(policy_dir(out, *name.split(":")[1:]), ignore_errors=True)
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(args.workers, mp_context=context, initializer=_init_worker) as pool:
+        _run_jobs(pool, stages, train_jobs, "train")
+        _run_jobs(pool, stages, eval_jobs, "evaluate")
 
     stages.run("report", lambda: {"table": report(out)})
     if not args.skip_noise_gym:
