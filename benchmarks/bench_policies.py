@@ -10,7 +10,8 @@
    start-up and checkpointing), against a bare in-memory loop of the same model, loss and noise
    (Adam, random batches of 256 from a tensor).
 
-    .venv/bin/python benchmarks/bench_policies.py [--frames 900000] [--train-steps 600] [--skip-train]
+    .venv/bin/python benchmarks/bench_policies.py [--frames 900000] [--train-steps 600] [--num-workers 0]
+        [--skip-train]
 """
 
 from __future__ import annotations
@@ -18,12 +19,14 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+import datasets
 import numpy as np
 import torch
 
@@ -132,7 +135,8 @@ def bench_select_action(n_frames: int, n_queries: int) -> None:
         print(f"(the ensemble followed the k-NN on {100 * share:.0f}% of these steps)")
 
 
-def lerobot_train_seconds(dataset, steps: int, out: Path) -> float:
+def lerobot_train(dataset, steps: int, num_workers: int, out: Path) -> tuple[float, str]:
+    """Wall-clock seconds of one lerobot-train run of configs/bc_objc_noise.json, and its log."""
     command = [
         str(Path(sys.executable).parent / "lerobot-train"),
         f"--config_path={ROOT / 'configs' / 'bc_objc_noise.json'}",
@@ -140,19 +144,30 @@ def lerobot_train_seconds(dataset, steps: int, out: Path) -> float:
         f"--dataset.root={dataset.root}",
         f"--steps={steps}",
         "--batch_size=256",
-        f"--log_freq={steps}",
+        f"--num_workers={num_workers}",
+        f"--log_freq={min(steps, 200)}",
         f"--output_dir={out}",
     ]
-    start = time.perf_counter()
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}  # 1 thread, like the bare loop
-    subprocess.run(command, check=True, capture_output=True, env=env)
-    return time.perf_counter() - start
+    start = time.perf_counter()
+    result = subprocess.run(command, check=True, capture_output=True, text=True, env=env)
+    return time.perf_counter() - start, result.stdout + result.stderr
+
+
+def step_breakdown(log: str) -> str:
+    """LeRobot's own per-step averages of its last log line: policy update and data loading."""
+    update = re.findall(r"updt_s:([0-9.]+)", log)
+    data = re.findall(r"data_s:([0-9.]+)", log)
+    return f"update {float(update[-1]) * 1e3:.1f} ms + data {float(data[-1]) * 1e3:.1f} ms" if update else "?"
 
 
 def bare_loop_steps_per_s(dataset, steps: int) -> float:
-    data = dataset.hf_dataset.with_format("torch")
-    states = state_to_object_frame(data[OBS_STATE].float())
-    actions = action_to_object_frame(data[ACTION].float(), data[OBS_STATE].float()[:, OBJECT])
+    data = dataset.hf_dataset.with_format("numpy")
+    raw_states = torch.from_numpy(np.asarray(data[OBS_STATE], dtype=np.float32))
+    states = state_to_object_frame(raw_states)
+    actions = action_to_object_frame(
+        torch.from_numpy(np.asarray(data[ACTION], dtype=np.float32)), raw_states[:, OBJECT]
+    )
     policy = NoiseBCPolicy(NoiseBCConfig(frame="object", noise_eta=0.1, device="cpu", **FEATURES))
     policy.network.set_state_stats({"mean": states.mean(0).numpy(), "std": states.std(0).numpy()})
     optimizer = torch.optim.Adam(policy.parameters(), lr=1e-3)
@@ -167,20 +182,20 @@ def bare_loop_steps_per_s(dataset, steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def bench_training(train_steps: int) -> None:
+def bench_training(train_steps: int, num_workers: int) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         dataset = make_dataset(Path(tmp) / "ds", n_episodes=20, length=300)
         print(f"\ntraining dataset: {dataset.num_frames} frames ({time.perf_counter() - t0:.0f} s)")
-        short = lerobot_train_seconds(dataset, 100, Path(tmp) / "short")
-        long = lerobot_train_seconds(dataset, train_steps, Path(tmp) / "long")
+        short, _ = lerobot_train(dataset, 100, num_workers, Path(tmp) / "short")
+        long, log = lerobot_train(dataset, train_steps, num_workers, Path(tmp) / "long")
         train_rate = (train_steps - 100) / (long - short)
         bare_rate = bare_loop_steps_per_s(dataset, 2000)
     print(
-        f"lerobot-train noise_bc, batch 256, num_workers 0: {train_rate:.1f} steps/s "
-        f"(runs of 100 and {train_steps} steps: {short:.1f} s, {long:.1f} s)"
+        f"lerobot-train noise_bc, batch 256, num_workers {num_workers}: {train_rate:.1f} steps/s "
+        f"(runs of 100 and {train_steps} steps: {short:.1f} s, {long:.1f} s; per step: {step_breakdown(log)})"
     )
-    print(f"bare in-memory loop, same model/loss/noise:   {bare_rate:.1f} steps/s")
+    print(f"bare in-memory loop, same model/loss/noise: {bare_rate:.1f} steps/s")
     print(f"ratio: {train_rate / bare_rate:.3f} (target >= 0.5)")
 
 
@@ -191,12 +206,14 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=900_000)
     parser.add_argument("--queries", type=int, default=2400)
     parser.add_argument("--train-steps", type=int, default=600)
+    parser.add_argument("--num-workers", type=int, default=0, help="lerobot-train's (the configs use 0)")
     parser.add_argument("--skip-train", action="store_true")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    datasets.disable_progress_bars()
     bench_select_action(args.frames, args.queries)
     if not args.skip_train:
-        bench_training(args.train_steps)
+        bench_training(args.train_steps, args.num_workers)
 
 
 if __name__ == "__main__":

@@ -38,7 +38,7 @@ from lerobot.processor import (
 from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
 from lerobot.utils.constants import ACTION, OBS_STATE
 
-from lerobot_chopsticks.layout import ACTION_DIM, OBJECT, POS, STATE_DIM
+from lerobot_chopsticks.layout import ACTION_DIM, OBJECT, POS, STATE_DIM, STATE_NAMES
 
 if TYPE_CHECKING:
     from lerobot.datasets import LeRobotDatasetMetadata
@@ -252,7 +252,7 @@ def make_frame_pre_post_processors(
 
 
 def read_states(meta: LeRobotDatasetMetadata) -> np.ndarray:
-    """All ``observation.state`` rows (N, 11) of a local dataset, in frame-index order."""
+    """All ``observation.state`` rows (N, 11) of a local dataset, in frame-index order; all finite."""
     from lerobot.datasets.io_utils import load_nested_dataset
 
     table = load_nested_dataset(meta.root / "data").with_format("numpy")
@@ -260,6 +260,14 @@ def read_states(meta: LeRobotDatasetMetadata) -> np.ndarray:
     if states.ndim != 2 or states.shape[1] != STATE_DIM:
         raise ValueError(
             f"{meta.root}: {OBS_STATE} must have {STATE_DIM} values per frame, got shape {states.shape}"
+        )
+    bad = ~np.isfinite(states)
+    if bad.any():
+        row, dim = np.argwhere(bad)[0]
+        frame, episode = int(table["index"][row]), int(table["episode_index"][row])
+        raise ValueError(
+            f"{meta.root / meta.get_data_file_path(episode)}: frame {frame} (episode {episode}): "
+            f"{OBS_STATE}[{STATE_NAMES[dim]}] is {states[row, dim]}"
         )
     return states
 

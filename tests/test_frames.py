@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 import torch
 from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.policies.factory import make_pre_post_processors
 from lerobot.utils.constants import ACTION, OBS_STATE
 from policy_helpers import make_dataset
@@ -20,7 +25,7 @@ from lerobot_chopsticks.frames import (
     state_from_object_frame,
     state_to_object_frame,
 )
-from lerobot_chopsticks.layout import OBJECT, POS
+from lerobot_chopsticks.layout import OBJECT, POS, STATE_NAMES
 from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import NoiseBCConfig
 
 
@@ -117,3 +122,21 @@ def test_stats_are_those_of_the_transformed_states(dataset):
     robot = frame_state_stats(dataset.meta, "robot")
     np.testing.assert_allclose(robot["mean"], dataset.meta.stats[OBS_STATE]["mean"], rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(robot["std"], dataset.meta.stats[OBS_STATE]["std"], rtol=1e-3)  # float32 there
+
+
+def test_a_non_finite_state_is_located_by_file_frame_and_field(dataset, tmp_path):
+    root = tmp_path / "ds"
+    shutil.copytree(dataset.root, root)
+    path = next((root / "data").glob("*/*.parquet"))
+    table = pq.read_table(path)
+    states = table[OBS_STATE].to_pylist()
+    states[7][2] = float("nan")
+    column = table.schema.get_field_index(OBS_STATE)
+    pq.write_table(
+        table.set_column(column, OBS_STATE, pa.array(states, table.schema.field(column).type)), path
+    )
+    meta = LeRobotDatasetMetadata(dataset.repo_id, root=root)
+    with pytest.raises(
+        ValueError, match=rf"{path.name}: frame 7 \(episode 0\): .*\[{STATE_NAMES[2]}\] is nan"
+    ):
+        frame_state_stats(meta, "object")

@@ -136,6 +136,15 @@ def test_history_rows_of_an_incomplete_index_use_the_next_indexed_frame():
     assert index.history_rows().tolist() == [[0, 0, 0], [0, 0, 1], [1, 2, 2], [2, 2, 3]]
 
 
+def test_a_bad_indexed_state_is_located_by_frame_and_episode():
+    index = KnnIndex(KnnSettings())
+    states = torch.ones(3, 11)
+    states[1, QUAT] = 0.0
+    index.add(states, torch.zeros(3, 8), torch.tensor([4, 5, 6]), torch.tensor([2, 2, 2]))
+    with pytest.raises(ValueError, match=r"frame 5 \(episode 2\)"):
+        index.tree()
+
+
 def test_an_empty_index_and_an_eval_loss_are_refused():
     with pytest.raises(RuntimeError, match="empty"):
         KnnIndex(KnnSettings()).query(np.zeros((1, 42)), k=3)

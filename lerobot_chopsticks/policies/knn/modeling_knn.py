@@ -71,7 +71,8 @@ ROTATION_FORMS = _rotation_quadratic_forms()
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) of quaternions (..., 4) in (w, x, y, z) order (normalised first)."""
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):  # a zero quaternion gives NaN, reported later
+        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     outer = (q[..., :, None] * q[..., None, :]).reshape(*q.shape[:-1], 16)
     return (outer @ ROTATION_FORMS).reshape(*q.shape[:-1], 3, 3)
 
@@ -258,6 +259,13 @@ class KnnIndex(nn.Module):
             )
         if self._features is None:
             self._features = pose_features(self.states[self.history_rows()].cpu().numpy(), self.settings)
+            bad = ~np.isfinite(self._features).all(-1)
+            if bad.any():
+                self._features, row = None, int(np.flatnonzero(bad)[0])
+                raise ValueError(
+                    f"k-NN index: frame {int(self.frame_index[row])} (episode {int(self.episode_index[row])}) "
+                    "or one of its history has a non-finite state or a zero quaternion"
+                )
         return self._features
 
     def tree(self) -> PrincipalAxesTree:
@@ -336,7 +344,8 @@ class KnnPolicy(PreTrainedPolicy):
         return self.index.vote(dist, rows)
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
-        """Index the batch (training mode only: the k-NN has no held-out loss, see the module doc)."""
+        """Index the batch. Training mode only: there is no held-out loss, as the k-NN's input history
+        comes from the index, which holds no held-out frames."""
         if not self.training:
             raise NotImplementedError(
                 "knn has no held-out loss (set eval_steps=0); evaluate it with lerobot-eval"
