@@ -169,7 +169,10 @@ def test_unreachable_target_is_clamped_to_the_workspace_with_a_flag():
 @pytest.mark.parametrize(
     "joint, value", [("object_free", np.nan), ("object_free", 1e12), ("wrist_roll", np.inf)]
 )
-def test_physics_blow_up_ends_the_episode_as_a_failure_and_reset_recovers(joint, value):
+def test_physics_blow_up_ends_the_episode_as_a_failure_and_reset_recovers(
+    joint, value, tmp_path, monkeypatch
+):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to ./MUJOCO_LOG.TXT
     env = exact_env(placement="grid")
     fresh, _ = env.reset(seed=5)
     action = hold_action(env)

@@ -1,8 +1,9 @@
 """The success detector: lifted >= 3 cm, touching both sticks, for 1 s without a break.
 
 The scenes are made by setting the arm's joints and the object's free joint directly, then
-commanding the arm like a policy would: held in the air, then dropped; squeezed on the plate
-and dragged along it; flung into the air with no stick touching it.
+commanding the arm like a policy would: held in the air; held, then dropped; squeezed on the
+plate and dragged along it; flung into the air with no stick touching it; kept in the air
+against one stick only.
 """
 
 import mujoco
