@@ -5,10 +5,11 @@
    the paper's 3 x 500 x 600): p50 and p90 of ``--queries`` steps of held-out episodes, replayed
    after reset(), for noise_bc, knn and bc_knn_ensemble (object frame), each beside a bare torch
    forward of the same MLP (the floor). Weights are untrained: latency does not depend on them.
-2. lerobot-train steps/s of configs/bc_objc_noise.json at batch 256 on a synthetic dataset,
-   from the wall-clock difference of two runs (``--train-steps`` and 100 steps, which cancels
-   start-up and checkpointing), against a bare in-memory loop of the same model, loss and noise
-   (Adam, random batches of 256 from a tensor).
+2. lerobot-train steps/s of configs/bc_objc_noise.json at batch 256 on a synthetic dataset: in
+   the steady state (LeRobot's own update_s + data_s of its last log window) and from the
+   wall-clock difference of two runs (``--train-steps`` and 100 steps, which cancels start-up but
+   not the variable start-up of data-loader workers), against a bare in-memory loop of the same
+   model, loss and noise (Adam, random batches of 256 from a tensor).
 
     .venv/bin/python benchmarks/bench_policies.py [--frames 900000] [--train-steps 600] [--num-workers 0]
         [--skip-train]
@@ -17,6 +18,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import re
@@ -154,11 +156,12 @@ def lerobot_train(dataset, steps: int, num_workers: int, out: Path) -> tuple[flo
     return time.perf_counter() - start, result.stdout + result.stderr
 
 
-def step_breakdown(log: str) -> str:
-    """LeRobot's own per-step averages of its last log line: policy update and data loading."""
-    update = re.findall(r"updt_s:([0-9.]+)", log)
-    data = re.findall(r"data_s:([0-9.]+)", log)
-    return f"update {float(update[-1]) * 1e3:.1f} ms + data {float(data[-1]) * 1e3:.1f} ms" if update else "?"
+def steady_steps_per_s(log: str) -> tuple[float, float, float]:
+    """From LeRobot's last log window: steps/s, update_s and data_s (s per step; data includes the
+    pre-processor), which leave out start-up and data-loader worker start-up."""
+    update = float(re.findall(r"updt_s:([0-9.]+)", log)[-1])
+    data = float(re.findall(r"data_s:([0-9.]+)", log)[-1])
+    return 1.0 / (update + data), update, data
 
 
 def bare_loop_steps_per_s(dataset, steps: int) -> float:
@@ -182,21 +185,27 @@ def bare_loop_steps_per_s(dataset, steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def bench_training(train_steps: int, num_workers: int) -> None:
+def bench_training(train_steps: int, num_workers: int | None) -> None:
+    if num_workers is None:
+        num_workers = json.loads((ROOT / "configs" / "bc_objc_noise.json").read_text())["num_workers"]
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         dataset = make_dataset(Path(tmp) / "ds", n_episodes=20, length=300)
         print(f"\ntraining dataset: {dataset.num_frames} frames ({time.perf_counter() - t0:.0f} s)")
         short, _ = lerobot_train(dataset, 100, num_workers, Path(tmp) / "short")
         long, log = lerobot_train(dataset, train_steps, num_workers, Path(tmp) / "long")
-        train_rate = (train_steps - 100) / (long - short)
-        bare_rate = bare_loop_steps_per_s(dataset, 2000)
+        bare = bare_loop_steps_per_s(dataset, 2000)
+    wall = (train_steps - 100) / (long - short)
+    steady, update, data = steady_steps_per_s(log)
+    print(f"lerobot-train noise_bc (configs/bc_objc_noise.json), batch 256, num_workers {num_workers}:")
     print(
-        f"lerobot-train noise_bc, batch 256, num_workers {num_workers}: {train_rate:.1f} steps/s "
-        f"(runs of 100 and {train_steps} steps: {short:.1f} s, {long:.1f} s; per step: {step_breakdown(log)})"
+        f"  steady state (LeRobot's last log window): {steady:.1f} steps/s = 1 / (update {update * 1e3:.1f} ms + data {data * 1e3:.1f} ms)"
     )
-    print(f"bare in-memory loop, same model/loss/noise: {bare_rate:.1f} steps/s")
-    print(f"ratio: {train_rate / bare_rate:.3f} (target >= 0.5)")
+    print(
+        f"  wall clock, runs of {train_steps} and 100 steps ({long:.1f} s - {short:.1f} s): {wall:.1f} steps/s"
+    )
+    print(f"bare in-memory loop, same model, loss and noise: {bare:.1f} steps/s")
+    print(f"ratio (target >= 0.5): {steady / bare:.3f} steady state, {wall / bare:.3f} wall clock")
 
 
 def main() -> None:
@@ -206,7 +215,9 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=900_000)
     parser.add_argument("--queries", type=int, default=2400)
     parser.add_argument("--train-steps", type=int, default=600)
-    parser.add_argument("--num-workers", type=int, default=0, help="lerobot-train's (the configs use 0)")
+    parser.add_argument(
+        "--num-workers", type=int, default=None, help="lerobot-train's (default: the config's)"
+    )
     parser.add_argument("--skip-train", action="store_true")
     args = parser.parse_args()
     torch.set_num_threads(1)

@@ -72,7 +72,7 @@ class FramePolicyConfig(PreTrainedConfig):
         return {"STATE": NormalizationMode.IDENTITY, "ACTION": NormalizationMode.IDENTITY}
 
     @property
-    def observation_delta_indices(self) -> list[int] | None:
+    def observation_delta_indices(self) -> None:
         return None
 
     @property

@@ -62,7 +62,7 @@ def test_there_is_one_config_per_table_i_agent_and_it_needs_only_the_dataset(dat
         cfg = TrainPipelineConfig.from_pretrained(path, cli_args=dataset_args(dataset))
         cfg.validate()
         assert cfg.dataset.root == str(dataset.root) and not cfg.policy.push_to_hub
-        assert cfg.num_workers == 0 and not cfg.wandb.enable and cfg.env_eval_freq == 0
+        assert cfg.num_workers == 0 and cfg.save_freq == 0 and not cfg.wandb.enable and cfg.env_eval_freq == 0
 
 
 @pytest.fixture(scope="module")
