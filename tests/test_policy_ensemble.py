@@ -7,8 +7,9 @@ import logging
 import numpy as np
 import pytest
 import torch
+from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.policies.factory import make_policy, make_pre_post_processors
-from lerobot.utils.constants import OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_STATE
 from policy_helpers import make_dataset, train_one_epoch
 
 from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble import BCKnnEnsembleConfig
@@ -17,6 +18,11 @@ from lerobot_chopsticks.policies.bc_knn_ensemble.modeling_bc_knn_ensemble import
     BCKnnEnsemblePolicy,
 )
 from lerobot_chopsticks.policies.knn.modeling_knn import pose_features
+
+FEATURES = {
+    "input_features": {OBS_STATE: PolicyFeature(FeatureType.STATE, (11,))},
+    "output_features": {ACTION: PolicyFeature(FeatureType.ACTION, (8,))},
+}
 
 
 @pytest.fixture(scope="module")
@@ -129,3 +135,10 @@ def test_alpha_and_calibration_settings_are_checked():
         BCKnnEnsembleConfig(alpha_quantile=0.0)
     with pytest.raises(ValueError, match="alpha"):
         BCKnnEnsembleConfig(alpha=-1.0)
+
+
+def test_calibration_needs_two_episodes():
+    policy = BCKnnEnsemblePolicy(BCKnnEnsembleConfig(device="cpu", **FEATURES))
+    policy.index.add(torch.ones(4, 11), torch.ones(4, 8), torch.arange(4), torch.zeros(4, dtype=torch.long))
+    with pytest.raises(ValueError, match=r"cannot calibrate alpha .*2 indexed episodes.*policy\.alpha"):
+        policy.prepare()

@@ -75,9 +75,12 @@ class BCKnnEnsemblePolicy(PreTrainedPolicy):
         """Finalise the index and, if it changed and ``alpha`` is not fixed, calibrate ``alpha`` on it."""
         changed = self.index.finalize()
         if self.config.alpha is None and (changed or not math.isfinite(self.calibrated_alpha.item())):
-            distances = self.index.held_out_distances(
-                self.config.knn.k, self.config.alpha_holdout_fraction, CALIBRATION_QUERIES
-            )
+            try:
+                distances = self.index.held_out_distances(
+                    self.config.knn.k, self.config.alpha_holdout_fraction, CALIBRATION_QUERIES
+                )
+            except ValueError as error:
+                raise ValueError(f"cannot calibrate alpha ({error}): set policy.alpha") from error
             self.calibrated_alpha.fill_(float(np.quantile(distances, self.config.alpha_quantile)))
             logger.info(
                 "bc_knn_ensemble: alpha = %.4g, the %.3g quantile of %d held-out frames' mean k-NN distance",
