@@ -12,6 +12,10 @@ Measures, in one run on one machine:
   against LeRobot's plain recording path (create / add_frame / save_episode / finalize) with no
   file reading or validation, which shows the cost of LeRobot's per-row image embedding that
   the writer skips for image-free tables;
+- CPU seconds per kept episode of the simulation (expert + env, one process) and of writing it
+  (LeRobot API, main process), measured with ``time.process_time`` so that other load on a
+  shared machine does not inflate them, and the paper-scale wall time they imply on 2 idle
+  cores (2 workers + the writer sharing them);
 - with ``--paper-scale``: the wall time of collecting 500 successful demos of each object.
 """
 
@@ -68,6 +72,34 @@ def bench_collect(work: Path, episodes: int) -> dict:
         "runs": runs,
         "speedup_2_vs_1": two["episodes_per_s"] / runs[0]["episodes_per_s"],
         "projected_paper_scale_s": len(OBJECTS) * PAPER_DEMOS / two["episodes_per_s"],
+    }
+
+
+def bench_cpu(work: Path, episodes: int) -> dict:
+    from lerobot_chopsticks.data import collect
+    from lerobot_chopsticks.data.writer import write_dataset
+    from lerobot_chopsticks.envs import ChopsticksEnvConfig
+
+    collect._init_worker(ChopsticksEnvConfig(task="ball14", placement="random").gym_kwargs, False)
+    kept, seed = [], 0
+    start = time.process_time()
+    while len(kept) < episodes:
+        result = collect.run_episode(seed)
+        seed += 1
+        if result.trajectory is not None:
+            kept.append(result.trajectory)
+    sim_cpu = (time.process_time() - start) / len(kept)
+    start = time.process_time()
+    write_dataset(kept, work / "cpu_write", "bench/cpu", "ball14")
+    write_cpu = (time.process_time() - start) / len(kept)
+    frames = sum(len(t) for t in kept) / len(kept)
+    return {
+        "episodes": len(kept),
+        "attempts": seed,
+        "frames_per_episode": frames,
+        "sim_cpu_s_per_kept_episode": sim_cpu,
+        "write_cpu_s_per_episode": write_cpu,
+        "projected_paper_scale_s_on_2_idle_cores": len(OBJECTS) * PAPER_DEMOS * (sim_cpu + write_cpu) / 2,
     }
 
 
@@ -146,6 +178,7 @@ def main_bench() -> None:
         results = {
             "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "load": os.getloadavg()},
             "collect": bench_collect(work, args.episodes),
+            "cpu": bench_cpu(work, args.episodes),
             "convert": bench_convert(work, args.files, args.length),
         }
         if args.paper_scale:
