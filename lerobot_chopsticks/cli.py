@@ -11,8 +11,14 @@ import importlib
 import sys
 
 COMMANDS: dict[str, tuple[str, str]] = {
-    "collect": ("lerobot_chopsticks.data.collect", "collect scripted-expert demonstrations as a LeRobotDataset"),
-    "convert": ("lerobot_chopsticks.data.convert", "convert raw demonstrations (.npz/.csv) to a LeRobotDataset"),
+    "collect": (
+        "lerobot_chopsticks.data.collect",
+        "collect scripted-expert demonstrations as a LeRobotDataset",
+    ),
+    "convert": (
+        "lerobot_chopsticks.data.convert",
+        "convert raw demonstrations (.npz/.csv) to a LeRobotDataset",
+    ),
     "reproduce": ("lerobot_chopsticks.reproduce.pipeline", "reproduce the paper's Table I and figures"),
     "info": ("lerobot_chopsticks.info", "print the types this plugin registers with LeRobot"),
 }

@@ -12,7 +12,7 @@ from lerobot_chopsticks.policies.chopsticks_expert.configuration_chopsticks_expe
 from lerobot_chopsticks.policies.chopsticks_expert.modeling_chopsticks_expert import ChopsticksExpertPolicy
 from lerobot_chopsticks.sim.env import OPENING_RANGE, ChopsticksEnv
 from lerobot_chopsticks.sim.expert import LOOKAHEAD, ScriptedExpert, Style
-from lerobot_chopsticks.sim.scene import OBJECTS
+from lerobot_chopsticks.objects import OBJECTS
 
 PHASES = ["approach", "descend", "close", "lift"]
 

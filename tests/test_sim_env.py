@@ -221,13 +221,13 @@ def test_episode_is_truncated_at_its_length():
 def test_rgb_array_rendering_offscreen():
     env = exact_env(render_mode="rgb_array", obs_type="pixels_state", width=64, height=48)
     obs, _ = env.reset(seed=0)
-    assert obs["pixels"].shape == (48, 64, 3) and obs["pixels"].dtype == np.uint8
+    assert obs["pixels"]["front"].shape == (48, 64, 3) and obs["pixels"]["front"].dtype == np.uint8
     assert obs in env.observation_space
     before = env.render()
     assert before.std() > 0
     for _ in range(30):
         obs, *_ = env.step(hold_action(env) + np.r_[0.0, 0.0, 0.003, np.zeros(5)])
-    assert np.any(obs["pixels"] != before)  # the image follows the arm
+    assert np.any(obs["pixels"]["front"] != before)  # the image follows the arm
     env.close()
 
 

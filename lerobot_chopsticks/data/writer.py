@@ -55,7 +55,7 @@ class WriteSummary:
 
 def task_string(object_name: str) -> str:
     """The dataset's task (language instruction) for one object, as defined by the scene."""
-    from lerobot_chopsticks.sim.scene import OBJECTS
+    from lerobot_chopsticks.objects import OBJECTS
 
     if object_name not in OBJECTS:
         raise ValueError(f"unknown object '{object_name}' (known: {', '.join(OBJECTS)})")

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from lerobot_chopsticks.layout import ACTION_DIM, STATE_DIM
 
@@ -41,14 +41,17 @@ class ChopsticksEnvConfig(EnvConfig):
         }
     )
     features_map: dict[str, str] = field(
-        default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE, "pixels": OBS_IMAGE}
+        default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE}
     )
 
     def __post_init__(self):
         if self.obs_type == "pixels_state":
-            self.features["pixels"] = PolicyFeature(
+            # The env returns {"pixels": {camera: image}}; the datasets call it observation.images.<camera>.
+            key = f"pixels/{self.camera}"
+            self.features[key] = PolicyFeature(
                 type=FeatureType.VISUAL, shape=(self.observation_height, self.observation_width, 3)
             )
+            self.features_map[key] = f"{OBS_IMAGES}.{self.camera}"
 
     @property
     def package_name(self) -> str:

@@ -37,7 +37,7 @@ class Scale:
     """How big a run is: demonstrations, training and evaluation sizes."""
 
     demos: int  # successful demonstrations per object
-    bc_steps: int  # lerobot-train steps of the networks (k-NN indexing takes one pass)
+    bc_steps: int  # lerobot-train steps of the networks (a k-NN's indexing takes one epoch)
     episode_length: int  # evaluation time limit, steps at 100 Hz
     trials: int  # grid trials per row and object (25 visit every cell once)
     noise_gym: str  # size preset of the noise_gym experiment (lerobot_chopsticks.noise_gym.PRESETS)
@@ -47,7 +47,7 @@ SCALES = {
     # The paper's scale: 500 demonstrations per object, 25 trials, 15 s per trial.
     "full": Scale(
         demos=500,
-        bc_steps=20000,
+        bc_steps=10000,
         episode_length=1500,
         trials=25,
         noise_gym="full",
@@ -55,7 +55,7 @@ SCALES = {
     # Every row and object, few demonstrations and training steps: minutes, not hours.
     "quick": Scale(
         demos=30,
-        bc_steps=1500,
+        bc_steps=1000,
         episode_length=1000,
         trials=25,
         noise_gym="quick",
@@ -129,14 +129,26 @@ def collect(out: Path, obj: str, scale: Scale, workers: int) -> dict:
 
 
 def train_args(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> list[str]:
-    """The ``lerobot-train`` arguments of one agent: its config file, the dataset and the sizes."""
+    """The ``lerobot-train`` arguments of one agent: its config file, the dataset and the sizes.
+
+    Networks train for ``scale.bc_steps``; a k-NN's training is indexing, one epoch. The loader
+    runs in the training process (``num_workers=0``): two trainings already share the two cores.
+    """
+    config_path = configs / f"{agent}.json"
+    config = json.loads(config_path.read_text())
+    if config["policy"]["type"] == "knn":
+        frames = json.loads((dataset_dir(out, obj) / "meta" / "info.json").read_text())["total_frames"]
+        steps = -(-frames // config["batch_size"])
+    else:
+        steps = scale.bc_steps
     return [
-        f"--config_path={configs / f'{agent}.json'}",
+        f"--config_path={config_path}",
         f"--dataset.repo_id=local/chopsticks_{obj}",
         f"--dataset.root={dataset_dir(out, obj)}",
         f"--output_dir={policy_dir(out, agent, obj)}",
         f"--job_name={agent}_{obj}",
-        f"--steps={scale.bc_steps}",
+        f"--steps={steps}",
+        "--num_workers=0",
         "--save_checkpoint=true",
     ]
 

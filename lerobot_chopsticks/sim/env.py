@@ -130,7 +130,9 @@ class ChopsticksEnv(gym.Env):
             "agent_pos": gym.spaces.Box(-np.inf, np.inf, shape=(layout.STATE_DIM,), dtype=np.float64)
         }
         if obs_type == "pixels_state":
-            spaces["pixels"] = gym.spaces.Box(0, 255, shape=(height, width, 3), dtype=np.uint8)
+            # Keyed by camera, so LeRobot names the image observation.images.<camera>.
+            image = gym.spaces.Box(0, 255, shape=(height, width, 3), dtype=np.uint8)
+            spaces["pixels"] = gym.spaces.Dict({camera: image})
         self.observation_space = gym.spaces.Dict(spaces)
         self._steps = 0
         self._held = 0
@@ -163,7 +165,7 @@ class ChopsticksEnv(gym.Env):
     def _observation(self) -> dict[str, np.ndarray]:
         obs = {"agent_pos": self.state}
         if self.obs_type == "pixels_state":
-            obs["pixels"] = self.render()
+            obs["pixels"] = {self.camera: self.render()}
         return obs
 
     def _info(self, **extra: Any) -> dict[str, Any]:

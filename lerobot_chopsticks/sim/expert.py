@@ -17,12 +17,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from lerobot_chopsticks import layout
+from lerobot_chopsticks.objects import object_spec
 from lerobot_chopsticks.sim.env import LIFT_HEIGHT, OPENING_RANGE, orientation_quat
-from lerobot_chopsticks.sim.scene import STICK_RADIUS, object_spec
+from lerobot_chopsticks.sim.scene import STICK_RADIUS
 
 STICK_LENGTH = 0.2175  # m, hinge to tip, for the opening-to-aperture conversion
 LOOKAHEAD = 0.05  # s: how far ahead of the measured pose the target is put
@@ -97,16 +98,13 @@ class ScriptedExpert:
         s = self.style
         yaw = np.arctan2(obj[1], obj[0]) + s.yaw_offset
         grasp_quat = orientation_quat(yaw, s.pitch, s.roll)
-        grasp_rot = Rotation.from_quat(grasp_quat, scalar_first=True)
         offset, contact, opened = self._grasp_offsets()
-        grasp = obj - grasp_rot.apply(offset)
+        grasp = obj - _rotate(grasp_quat, offset)
         # Keep the tip clear of the plate, whose height the resting object tells.
         grasp[2] = max(grasp[2], obj[2] - self.object.half_size + STICK_RADIUS + 0.0015)
         above = grasp + np.array([0.0, 0.0, s.approach_height])
 
-        rel = (
-            Rotation.from_quat(quat, scalar_first=True).inv().apply(obj - tip)
-        )  # object in the sticks' frame
+        rel = _rotate(_conjugate(quat), obj - tip)  # the object in the sticks' frame
         reach = STICK_LENGTH + rel[0]
         between = (
             -0.035 < rel[0] < 0.004
@@ -152,10 +150,25 @@ class ScriptedExpert:
 
     @staticmethod
     def _turn(current: np.ndarray, target: np.ndarray, max_angle: float) -> np.ndarray:
-        """Rotate from ``current`` towards ``target`` by at most ``max_angle`` (rad)."""
-        rots = Rotation.from_quat(np.stack([current, target]), scalar_first=True)
-        angle = (rots[1] * rots[0].inv()).magnitude()
+        """Rotate from ``current`` towards ``target`` by at most ``max_angle`` (rad), the short way."""
+        current = current / np.linalg.norm(current)
+        if np.dot(current, target) < 0:
+            target = -target
+        delta = np.empty(3)
+        mujoco.mju_subQuat(delta, target, current)  # rotation vector taking current to target
+        angle = np.linalg.norm(delta)
         if angle <= max_angle:
             return layout.canonicalize_quat(target)
-        quat = Slerp([0.0, 1.0], rots)(max_angle / angle).as_quat(scalar_first=True)
+        quat = current.copy()
+        mujoco.mju_quatIntegrate(quat, delta / angle, max_angle)
         return layout.canonicalize_quat(quat)
+
+
+def _rotate(quat: np.ndarray, vec: np.ndarray) -> np.ndarray:
+    out = np.empty(3)
+    mujoco.mju_rotVecQuat(out, np.asarray(vec, dtype=np.float64), quat / np.linalg.norm(quat))
+    return out
+
+
+def _conjugate(quat: np.ndarray) -> np.ndarray:
+    return np.array([quat[0], -quat[1], -quat[2], -quat[3]])

@@ -1,7 +1,7 @@
 """The MuJoCo scene: the robot (assets/chopsticks_robot.xml), the plate, and one task object.
 
-The three objects of the paper and their task strings live here; the plate's geometry is
-read from the compiled model, so the XML stays its only description.
+The plate's geometry is read from the compiled model, so the XML stays its only description;
+the objects are those of :mod:`lerobot_chopsticks.objects`.
 """
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+
+from lerobot_chopsticks.objects import object_spec
 
 ASSETS = Path(__file__).parent / "assets"
 ROBOT_XML = ASSETS / "chopsticks_robot.xml"
@@ -29,42 +31,6 @@ OPENING_JOINT = "opening"
 BOTTOM_STICK_GEOMS = ("bottom_rear", "bottom_front")
 TOP_STICK_GEOMS = ("top_rear", "top_front")
 STICK_RADIUS = 0.0025  # front segments of both sticks
-
-
-@dataclass(frozen=True)
-class ObjectSpec:
-    """A task object: ``half_size`` is the cube's half edge or the ball's radius (m)."""
-
-    name: str
-    shape: str  # "box" or "sphere"
-    half_size: float
-    mass: float  # kg
-    task: str  # the dataset's task string
-
-    @property
-    def width(self) -> float:
-        """Extent across the grasp (m): the cube's edge or the ball's diameter."""
-        return 2 * self.half_size
-
-
-OBJECTS: dict[str, ObjectSpec] = {
-    "cube": ObjectSpec(
-        "cube", "box", 0.005, 0.0012, "pick up the 10 mm cube with the chopsticks and hold it"
-    ),
-    "ball20": ObjectSpec(
-        "ball20", "sphere", 0.010, 0.004, "pick up the 20 mm ball with the chopsticks and hold it"
-    ),
-    "ball14": ObjectSpec(
-        "ball14", "sphere", 0.007, 0.003, "pick up the 14 mm ball with the chopsticks and hold it"
-    ),
-}
-
-
-def object_spec(task: str) -> ObjectSpec:
-    try:
-        return OBJECTS[task]
-    except KeyError:
-        raise ValueError(f"unknown task {task!r}; expected one of {sorted(OBJECTS)}") from None
 
 
 def build_model(task: str) -> mujoco.MjModel:

@@ -7,11 +7,11 @@ import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import OBS_STATE
 
+from lerobot_chopsticks.objects import OBJECTS
 from lerobot_chopsticks.policies.chopsticks_expert.configuration_chopsticks_expert import (
     ChopsticksExpertConfig,
 )
 from lerobot_chopsticks.sim.expert import ScriptedExpert
-from lerobot_chopsticks.sim.scene import OBJECTS
 
 
 def task_from_description(description: str) -> str:
