@@ -25,10 +25,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from lerobot_chopsticks.objects import OBJECTS
 from lerobot_chopsticks.sim.env import FPS, SUBSTEPS, ChopsticksEnv, orientation_quat
 from lerobot_chopsticks.sim.expert import ScriptedExpert
 from lerobot_chopsticks.sim.kinematics import Kinematics
-from lerobot_chopsticks.objects import OBJECTS
 from lerobot_chopsticks.sim.scene import plate_of
 
 TASKS = tuple(OBJECTS)

@@ -26,9 +26,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
-from lerobot.configs import NormalizationMode, PipelineFeatureType, PolicyFeature, PreTrainedConfig
+from lerobot.configs import PipelineFeatureType, PolicyFeature, PreTrainedConfig
 from lerobot.lerobot_types import EnvTransition, PolicyAction, TransitionKey
-from lerobot.optim import AdamConfig
 from lerobot.processor import (
     AbsoluteActionsProcessorStep,
     PolicyProcessorPipeline,
@@ -36,9 +35,10 @@ from lerobot.processor import (
     RelativeActionsProcessorStep,
 )
 from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
-from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.constants import OBS_STATE
 
-from lerobot_chopsticks.layout import ACTION_DIM, OBJECT, POS, STATE_DIM, STATE_NAMES
+from lerobot_chopsticks.layout import OBJECT, POS, STATE_DIM, STATE_NAMES
+from lerobot_chopsticks.policies.config_base import LayoutPolicyConfig
 
 if TYPE_CHECKING:
     from lerobot.datasets import LeRobotDatasetMetadata
@@ -52,55 +52,18 @@ def check_frame(frame: str) -> None:
 
 
 @dataclass
-class FramePolicyConfig(PreTrainedConfig):
-    """What the chopsticks policies' configs share (not a policy type itself).
+class FramePolicyConfig(LayoutPolicyConfig):
+    """What the learned policies' configs share (not a policy type itself).
 
     ``frame``: "robot" or "object" (see the module docstring). The policies normalise inside the
-    model with the statistics of the frame-transformed states, so the processors' normalisation
-    mapping is IDENTITY and not configurable.
+    model with the statistics of the frame-transformed states.
     """
 
     frame: str = "robot"
-    optimizer_lr: float = 1e-3
 
     def __post_init__(self) -> None:
         super().__post_init__()
         check_frame(self.frame)
-
-    @property
-    def normalization_mapping(self) -> dict[str, NormalizationMode]:
-        return {"STATE": NormalizationMode.IDENTITY, "ACTION": NormalizationMode.IDENTITY}
-
-    @property
-    def observation_delta_indices(self) -> None:
-        return None
-
-    @property
-    def action_delta_indices(self) -> None:
-        return None
-
-    @property
-    def reward_delta_indices(self) -> None:
-        return None
-
-    def get_optimizer_preset(self) -> AdamConfig:
-        return AdamConfig(lr=self.optimizer_lr)
-
-    def get_scheduler_preset(self) -> None:
-        return None
-
-    def validate_features(self) -> None:
-        """The policies need the 11-D state and the 8-D action of :mod:`lerobot_chopsticks.layout`."""
-        for key, features, dim in (
-            (OBS_STATE, self.input_features, STATE_DIM),
-            (ACTION, self.output_features, ACTION_DIM),
-        ):
-            feature = (features or {}).get(key)
-            if feature is None or tuple(feature.shape) != (dim,):
-                found = None if feature is None else tuple(feature.shape)
-                raise ValueError(
-                    f"policy {self.type!r} needs the feature {key!r} of shape ({dim},), got {found}"
-                )
 
 
 def state_to_object_frame(state: torch.Tensor) -> torch.Tensor:

@@ -6,13 +6,13 @@ import torch
 from lerobot.utils.constants import OBS_STATE
 
 from lerobot_chopsticks import layout
+from lerobot_chopsticks.objects import OBJECTS
 from lerobot_chopsticks.policies.chopsticks_expert.configuration_chopsticks_expert import (
     ChopsticksExpertConfig,
 )
 from lerobot_chopsticks.policies.chopsticks_expert.modeling_chopsticks_expert import ChopsticksExpertPolicy
 from lerobot_chopsticks.sim.env import OPENING_RANGE, ChopsticksEnv
 from lerobot_chopsticks.sim.expert import LOOKAHEAD, ScriptedExpert, Style
-from lerobot_chopsticks.objects import OBJECTS
 
 PHASES = ["approach", "descend", "close", "lift"]
 

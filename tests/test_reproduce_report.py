@@ -19,14 +19,18 @@ def fake_results():
         key: {obj: {"success_rate": 25.0 * i, "successes": [t < i for t in range(4)]} for obj in OBJECTS}
         for i, (key, _) in enumerate(ROWS)
         if i <= 4
-    } | {key: {obj: {"success_rate": 0.0, "successes": [False] * 4} for obj in OBJECTS} for key, _ in ROWS[5:]}
+    } | {
+        key: {obj: {"success_rate": 0.0, "successes": [False] * 4} for obj in OBJECTS} for key, _ in ROWS[5:]
+    }
 
 
 def test_table_has_every_row_with_the_papers_numbers_beside():
     rows = table_rows(fake_results())
     assert [r["agent"] for r in rows] == [key for key, _ in ROWS]
     assert rows[3]["sim"] == {"cube": 75.0, "ball20": 75.0, "ball14": 75.0, "all": 75.0}
-    assert rows[7]["paper"] == PAPER_TABLE_I["ensemble"] == {"cube": 96, "ball20": 84, "ball14": 60, "all": 80.0}
+    assert (
+        rows[7]["paper"] == PAPER_TABLE_I["ensemble"] == {"cube": 96, "ball20": 84, "ball14": 60, "all": 80.0}
+    )
     markdown = table_markdown(rows)
     assert len(markdown.strip().splitlines()) == 2 + len(ROWS)
     assert "| Ensemble | 0.0 / 96 | 0.0 / 84 | 0.0 / 60 | 0.0 / 80 |" in markdown

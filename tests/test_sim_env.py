@@ -260,3 +260,13 @@ def test_invalid_constructor_arguments():
     ]:
         with pytest.raises(ValueError, match=field):
             ChopsticksEnv(**kwargs)
+
+
+def test_env_config_names_the_camera_like_the_datasets():
+    from lerobot.envs import env_to_policy_features
+
+    from lerobot_chopsticks.envs import ChopsticksEnvConfig
+
+    features = env_to_policy_features(ChopsticksEnvConfig(obs_type="pixels_state", camera="front"))
+    assert set(features) == {"action", "observation.state", "observation.images.front"}
+    assert tuple(features["observation.state"].shape) == (11,)

@@ -40,9 +40,7 @@ class ChopsticksEnvConfig(EnvConfig):
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(STATE_DIM,)),
         }
     )
-    features_map: dict[str, str] = field(
-        default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE}
-    )
+    features_map: dict[str, str] = field(default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE})
 
     def __post_init__(self):
         if self.obs_type == "pixels_state":

@@ -250,6 +250,11 @@ def _init_worker() -> None:
     import torch
 
     torch.set_num_threads(1)  # one process per core; the networks are tiny
+    if sys.platform == "linux":  # die with the pipeline rather than run its queue on as an orphan
+        import ctypes
+        import signal
+
+        ctypes.CDLL("libc.so.6").prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def _run_jobs(
@@ -292,9 +297,12 @@ def run(args: argparse.Namespace) -> int:
         if not stages.done(name):  # an interrupted training restarts from scratch
             shutil.rmtree(policy_dir(out, *name.split(":")[1:]), ignore_errors=True)
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(args.workers, mp_context=context, initializer=_init_worker) as pool:
+    pool = ProcessPoolExecutor(args.workers, mp_context=context, initializer=_init_worker)
+    try:
         _run_jobs(pool, stages, train_jobs, "train")
         _run_jobs(pool, stages, eval_jobs, "evaluate")
+    finally:
+        pool.shutdown(cancel_futures=True)  # after a failure, start no queued job
 
     stages.run("report", lambda: {"table": report(out)})
     if not args.skip_noise_gym:

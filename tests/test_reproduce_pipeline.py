@@ -1,0 +1,46 @@
+"""The reproduction pipeline end to end at a tiny size, and its resumption."""
+
+import json
+
+import pytest
+
+from lerobot_chopsticks.cli import main
+from lerobot_chopsticks.reproduce.report import OBJECTS, ROWS
+
+
+def run_tiny(out):
+    return main(["reproduce", "--scale", "tiny", "--out", str(out), "--workers", "1", "--skip-noise-gym"])
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    assert run_tiny(out) == 0
+    return out
+
+
+def test_tiny_run_writes_table_1_with_every_row_and_object(tiny_run):
+    rows = json.loads((tiny_run / "table_1.json").read_text())
+    assert [r["agent"] for r in rows] == [key for key, _ in ROWS]
+    for row in rows:
+        assert set(row["sim"]) == {*OBJECTS, "all"}
+        assert all(0.0 <= v <= 100.0 for v in row["sim"].values())
+    markdown = (tiny_run / "table_1.md").read_text()
+    assert len(markdown.strip().splitlines()) == 2 + len(ROWS)
+    for figure in ("heatmaps.png", "covariate_shift.png"):
+        assert (tiny_run / figure).stat().st_size > 10_000
+    shift = json.loads((tiny_run / "covariate_shift.json").read_text())
+    assert set(shift) == {key for key, _ in ROWS} and all(set(v) == set(OBJECTS) for v in shift.values())
+
+
+def test_a_resumed_run_skips_finished_stages(tiny_run):
+    records = sorted((tiny_run / "stages").glob("*.json"))
+    assert len(records) == len(OBJECTS) * (1 + 6 + len(ROWS)) + 1  # collect, train, eval, report
+    before = {p.name: p.stat().st_mtime_ns for p in records}
+    # Lose one evaluation (as if the run had died there) and the report after it.
+    (tiny_run / "stages" / "eval__bc_objc__ball14.json").unlink()
+    (tiny_run / "stages" / "report.json").unlink()
+    assert run_tiny(tiny_run) == 0
+    after = {p.name: p.stat().st_mtime_ns for p in (tiny_run / "stages").glob("*.json")}
+    rerun = sorted(name for name in after if after[name] != before.get(name))
+    assert rerun == ["eval__bc_objc__ball14.json", "report.json"]
