@@ -44,3 +44,16 @@ def test_a_resumed_run_skips_finished_stages(tiny_run):
     after = {p.name: p.stat().st_mtime_ns for p in (tiny_run / "stages").glob("*.json")}
     rerun = sorted(name for name in after if after[name] != before.get(name))
     assert rerun == ["eval__bc_objc__ball14.json", "report.json"]
+
+
+def test_scale_defaults_to_the_papers():
+    import argparse
+
+    from lerobot_chopsticks.reproduce.pipeline import SCALES, add_arguments
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert parser.parse_args([]).scale == "full"
+    assert parser.parse_args(["--quick"]).scale == "quick"
+    assert parser.parse_args(["--scale", "tiny"]).scale == "tiny"
+    assert SCALES["full"].demos == 500 and SCALES["full"].trials == 25
