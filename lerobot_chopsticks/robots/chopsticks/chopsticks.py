@@ -20,6 +20,7 @@ from lerobot.robots.robot import Robot
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
 from lerobot_chopsticks.data.features import CAMERA, FPS, action_hw_features, observation_hw_features
+from lerobot_chopsticks.devices import NothingToCalibrate
 from lerobot_chopsticks.layout import ACTION_NAMES, STATE_NAMES
 
 from .config_chopsticks import SCENE_RESET, ChopsticksRobotConfig
@@ -27,7 +28,7 @@ from .config_chopsticks import SCENE_RESET, ChopsticksRobotConfig
 logger = logging.getLogger(__name__)
 
 
-class ChopsticksRobot(Robot):
+class ChopsticksRobot(NothingToCalibrate, Robot):
     config_class = ChopsticksRobotConfig
     name = "chopsticks"
 
@@ -54,16 +55,6 @@ class ChopsticksRobot(Robot):
     @property
     def is_connected(self) -> bool:
         return self.env is not None
-
-    @property
-    def is_calibrated(self) -> bool:
-        return True  # the simulation needs no calibration
-
-    def calibrate(self) -> None:
-        pass
-
-    def configure(self) -> None:
-        pass
 
     @check_if_already_connected
     def connect(self, calibrate: bool = True) -> None:

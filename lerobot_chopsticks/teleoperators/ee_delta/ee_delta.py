@@ -21,6 +21,7 @@ from lerobot.teleoperators.utils import TeleopEvents
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
 from lerobot_chopsticks.data.features import action_hw_features
+from lerobot_chopsticks.devices import NothingToCalibrate
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET
 
 from .config_ee_delta import (
@@ -31,7 +32,7 @@ from .config_ee_delta import (
 from .delta_to_pose import DeltaToPoseTarget, home_pose
 
 
-class EEDeltaTeleop(Teleoperator):
+class EEDeltaTeleop(NothingToCalibrate, Teleoperator):
     """LeRobot's delta device (built by ``_make_device``) + integration into pose targets."""
 
     def __init__(self, config: EEDeltaTeleopConfig):
@@ -57,16 +58,6 @@ class EEDeltaTeleop(Teleoperator):
     @property
     def is_connected(self) -> bool:
         return self.device is not None and self.device.is_connected
-
-    @property
-    def is_calibrated(self) -> bool:
-        return True
-
-    def calibrate(self) -> None:
-        pass
-
-    def configure(self) -> None:
-        pass
 
     @check_if_already_connected
     def connect(self, calibrate: bool = True) -> None:

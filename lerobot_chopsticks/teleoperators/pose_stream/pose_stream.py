@@ -23,6 +23,7 @@ from lerobot.teleoperators.teleoperator import Teleoperator
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
 from lerobot_chopsticks.data.features import action_hw_features
+from lerobot_chopsticks.devices import NothingToCalibrate
 from lerobot_chopsticks.layout import ACTION_NAMES
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET
 
@@ -86,7 +87,7 @@ class FileSource:
         self._file.close()
 
 
-class PoseStreamTeleop(Teleoperator):
+class PoseStreamTeleop(NothingToCalibrate, Teleoperator):
     config_class = PoseStreamTeleopConfig
     name = "chopsticks_pose_stream"
 
@@ -111,16 +112,6 @@ class PoseStreamTeleop(Teleoperator):
     @property
     def is_connected(self) -> bool:
         return self.source is not None
-
-    @property
-    def is_calibrated(self) -> bool:
-        return True
-
-    def calibrate(self) -> None:
-        pass
-
-    def configure(self) -> None:
-        pass
 
     @check_if_already_connected
     def connect(self, calibrate: bool = True) -> None:
