@@ -100,9 +100,26 @@ def action_from_object_frame(action: torch.Tensor, origin: torch.Tensor) -> torc
     return out
 
 
+class _FrameStep:
+    """What the two frame steps share: their one setting and unchanged features."""
+
+    frame: str
+
+    def __post_init__(self) -> None:
+        check_frame(self.frame)
+
+    def get_config(self) -> dict[str, Any]:
+        return {"frame": self.frame}
+
+    def transform_features(
+        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
+    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
+        return features
+
+
 @ProcessorStepRegistry.register("chopsticks_policy_frame")
 @dataclass
-class PolicyFrameProcessorStep(RelativeActionsProcessorStep):
+class PolicyFrameProcessorStep(_FrameStep, RelativeActionsProcessorStep):
     """Pre-processor: robot frame -> ``frame``, for ``observation.state`` and (if present) ``action``.
 
     Caches the origin (the current object position) for the paired :class:`RobotFrameProcessorStep`.
@@ -110,9 +127,6 @@ class PolicyFrameProcessorStep(RelativeActionsProcessorStep):
     """
 
     frame: str = "robot"
-
-    def __post_init__(self) -> None:
-        check_frame(self.frame)
 
     def __call__(self, transition: EnvTransition) -> EnvTransition:
         observation = transition.get(TransitionKey.OBSERVATION) or {}
@@ -132,27 +146,16 @@ class PolicyFrameProcessorStep(RelativeActionsProcessorStep):
             new_transition[TransitionKey.ACTION] = action_to_object_frame(action, origin)
         return new_transition
 
-    def get_config(self) -> dict[str, Any]:
-        return {"frame": self.frame}
-
-    def transform_features(
-        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
-    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
-        return features
-
 
 @ProcessorStepRegistry.register("chopsticks_robot_frame")
 @dataclass
-class RobotFrameProcessorStep(AbsoluteActionsProcessorStep):
+class RobotFrameProcessorStep(_FrameStep, AbsoluteActionsProcessorStep):
     """Post-processor: the predicted action from ``frame`` back to the robot frame.
 
     Reads the origin cached by its paired :class:`PolicyFrameProcessorStep` (``relative_step``).
     """
 
     frame: str = "robot"
-
-    def __post_init__(self) -> None:
-        check_frame(self.frame)
 
     def __call__(self, transition: EnvTransition) -> EnvTransition:
         action = transition.get(TransitionKey.ACTION)
@@ -172,14 +175,6 @@ class RobotFrameProcessorStep(AbsoluteActionsProcessorStep):
         new_transition = transition.copy()
         new_transition[TransitionKey.ACTION] = action_from_object_frame(action, origin)
         return new_transition
-
-    def get_config(self) -> dict[str, Any]:
-        return {"frame": self.frame}
-
-    def transform_features(
-        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
-    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
-        return features
 
 
 def make_frame_pre_post_processors(
