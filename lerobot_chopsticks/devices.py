@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from lerobot_chopsticks.data.features import action_hw_features
+
 
 class NothingToCalibrate:
     """Mixin (put before ``Robot``/``Teleoperator``): no calibration, no motor configuration."""
@@ -15,3 +17,18 @@ class NothingToCalibrate:
 
     def configure(self) -> None:
         """Nothing to do: there are no motors to configure."""
+
+
+class PoseTargetTeleop(NothingToCalibrate):
+    """Mixin (put before ``Teleoperator``): emits the robot's 8 target-pose values, takes no feedback."""
+
+    @property
+    def action_features(self) -> dict:
+        return action_hw_features()
+
+    @property
+    def feedback_features(self) -> dict:
+        return {}
+
+    def send_feedback(self, feedback: dict) -> None:
+        """Nothing to do: no haptics or display."""

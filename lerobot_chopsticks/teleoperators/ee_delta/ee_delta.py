@@ -12,7 +12,6 @@ LeRobot's optional extras.
 from __future__ import annotations
 
 from abc import abstractmethod
-from typing import Any
 
 from lerobot.lerobot_types import RobotAction
 from lerobot.processor import TransitionKey, create_transition
@@ -20,8 +19,7 @@ from lerobot.teleoperators.teleoperator import Teleoperator
 from lerobot.teleoperators.utils import TeleopEvents
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
-from lerobot_chopsticks.data.features import action_hw_features
-from lerobot_chopsticks.devices import NothingToCalibrate
+from lerobot_chopsticks.devices import PoseTargetTeleop
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET
 
 from .config_ee_delta import (
@@ -32,7 +30,7 @@ from .config_ee_delta import (
 from .delta_to_pose import DeltaToPoseTarget, home_pose
 
 
-class EEDeltaTeleop(NothingToCalibrate, Teleoperator):
+class EEDeltaTeleop(PoseTargetTeleop, Teleoperator):
     """LeRobot's delta device (built by ``_make_device``) + integration into pose targets."""
 
     def __init__(self, config: EEDeltaTeleopConfig):
@@ -46,14 +44,6 @@ class EEDeltaTeleop(NothingToCalibrate, Teleoperator):
     @abstractmethod
     def _make_device(self) -> Teleoperator:
         """LeRobot's delta teleoperator for this device, not yet connected."""
-
-    @property
-    def action_features(self) -> dict:
-        return action_hw_features()
-
-    @property
-    def feedback_features(self) -> dict:
-        return {}
 
     @property
     def is_connected(self) -> bool:
@@ -77,9 +67,6 @@ class EEDeltaTeleop(NothingToCalibrate, Teleoperator):
 
     def _integrate(self, deltas: RobotAction) -> RobotAction:
         return self.to_pose(create_transition(action=dict(deltas)))[TransitionKey.ACTION]
-
-    def send_feedback(self, feedback: dict[str, Any]) -> None:
-        pass
 
     def disconnect(self) -> None:
         if self.device is not None:

@@ -15,15 +15,14 @@ import logging
 import socket
 import time
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 import numpy as np
 from lerobot.lerobot_types import RobotAction
 from lerobot.teleoperators.teleoperator import Teleoperator
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
-from lerobot_chopsticks.data.features import action_hw_features
-from lerobot_chopsticks.devices import NothingToCalibrate
+from lerobot_chopsticks.devices import PoseTargetTeleop
 from lerobot_chopsticks.layout import ACTION_NAMES
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET
 
@@ -87,7 +86,7 @@ class FileSource:
         self._file.close()
 
 
-class PoseStreamTeleop(NothingToCalibrate, Teleoperator):
+class PoseStreamTeleop(PoseTargetTeleop, Teleoperator):
     config_class = PoseStreamTeleopConfig
     name = "chopsticks_pose_stream"
 
@@ -100,14 +99,6 @@ class PoseStreamTeleop(NothingToCalibrate, Teleoperator):
         self.last_error: str | None = None
         self._last_seq: int | None = None
         self._reset_pending = False
-
-    @property
-    def action_features(self) -> dict:
-        return action_hw_features()
-
-    @property
-    def feedback_features(self) -> dict:
-        return {}
 
     @property
     def is_connected(self) -> bool:
@@ -162,9 +153,6 @@ class PoseStreamTeleop(NothingToCalibrate, Teleoperator):
                 )
             time.sleep(POLL_INTERVAL_S)
             self._receive()
-
-    def send_feedback(self, feedback: dict[str, Any]) -> None:
-        pass
 
     @check_if_not_connected
     def disconnect(self) -> None:
