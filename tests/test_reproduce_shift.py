@@ -13,7 +13,15 @@ def state(tip, obj=(0.0, 0.0, 0.0), opening=0.0):
 def test_nearest_distances_by_hand():
     reference = np.array([[0.0, 0.0], [2.0, 0.0]])
     queries = np.array([[3.0, 0.0], [1.0, 1.0], [0.0, 0.0]])
-    np.testing.assert_allclose(nearest_distances(queries, reference, chunk=2), [1.0, np.sqrt(2.0), 0.0])
+    np.testing.assert_allclose(nearest_distances(queries, reference), [1.0, np.sqrt(2.0), 0.0])
+
+
+def test_nearest_distances_match_brute_force():
+    rng = np.random.default_rng(1)
+    reference, queries = rng.normal(size=(300, 8)), rng.normal(size=(200, 8)) * 2
+    brute = np.linalg.norm(queries[:, None] - reference[None], axis=-1).min(axis=1)
+    np.testing.assert_allclose(nearest_distances(queries, reference), brute, rtol=1e-12)
+    assert nearest_distances(np.empty((0, 8)), reference).shape == (0,)
 
 
 def test_covariate_shift_by_hand():

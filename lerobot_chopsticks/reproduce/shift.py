@@ -20,14 +20,17 @@ def relative_pose(states: np.ndarray) -> np.ndarray:
     return state_to_object_frame(torch.as_tensor(states, dtype=torch.float64)).numpy()[:, POSE]
 
 
-def nearest_distances(queries: np.ndarray, reference: np.ndarray, chunk: int = 4096) -> np.ndarray:
-    """Euclidean distance from each query row to its nearest reference row."""
-    ref = torch.as_tensor(reference, dtype=torch.float64)
-    out = [
-        torch.cdist(torch.as_tensor(queries[i : i + chunk], dtype=torch.float64), ref).min(dim=1).values
-        for i in range(0, len(queries), chunk)
-    ]
-    return torch.cat(out).numpy() if out else np.empty(0)
+def nearest_distances(queries: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Euclidean distance from each query row to its nearest reference row (exact, k-d tree:
+    brute force over a paper-scale run's ~10^5 x 10^5 state pairs per object takes many minutes)."""
+    from scipy.spatial import cKDTree
+
+    if len(queries) == 0:
+        return np.empty(0)
+    distances, _ = cKDTree(np.asarray(reference, dtype=np.float64)).query(
+        np.asarray(queries, dtype=np.float64)
+    )
+    return distances
 
 
 def covariate_shift(rollout_states: np.ndarray, demo_states: np.ndarray) -> float:
