@@ -15,7 +15,9 @@ Two measurements of an agent trained by ``lerobot-chopsticks reproduce``:
   servo makes the next opening follow the command, so a response below ``open - delta`` means a
   small dip grows by itself: the agent closes the sticks wherever it is.
 
-Writes both as JSON.
+For ``bc_knn_ensemble`` agents each episode also gets its share of k-NN steps and its number of
+switches from BC to k-NN (the paper: "almost all rollouts trigger the non-parametric method").
+Writes all of it as JSON.
 """
 
 from __future__ import annotations
@@ -96,12 +98,16 @@ def rollout(agent: Agent, task: str, cell: int, episode_length: int, opened: flo
         done = terminated or truncated
     env.close()
     step = onset(np.array(commands)[:, OPENING], opened)
+    ensemble_report = getattr(agent.policy, "episode_report", lambda: [{}])()[0]  # bc_knn_ensemble only
     return {
         "cell": cell,
         "success": bool(info["is_success"]),
         "onset_step": step,
         "onset_height_mm": None if step is None else round(height_above_object(states[step]), 1),
         "expert_phase_at_onset": None if step is None else phases[step],
+        **{
+            key: ensemble_report[key] for key in ("knn_fraction", "switches_to_knn") if key in ensemble_report
+        },
     }
 
 
@@ -111,8 +117,11 @@ def opening_response(agent: Agent, states: np.ndarray) -> dict[str, float]:
     for delta in DELTAS:
         lowered = states.copy()
         lowered[:, OPENING] -= delta
-        agent.reset()  # a k-NN's history: each probe state starts an episode
-        commands = np.concatenate([agent(lowered[i : i + 256]) for i in range(0, len(lowered), 256)])
+        commands = []
+        for i in range(0, len(lowered), 256):
+            agent.reset()  # a k-NN's history: each probe state starts an episode
+            commands.append(agent(lowered[i : i + 256]))
+        commands = np.concatenate(commands)
         response[f"{delta:g}"] = round(float(np.median(commands[:, OPENING])), 4)
     return response
 
@@ -181,6 +190,9 @@ def main() -> None:
         "open_states_probed": len(open_states),
         "commanded_opening_when_state_lowered_by": response,
     }
+    if "knn_fraction" in episodes[0]:
+        summary["episodes_switching_to_knn"] = sum(e["switches_to_knn"] > 0 for e in episodes)
+        summary["median_knn_fraction"] = round(float(np.median([e["knn_fraction"] for e in episodes])), 3)
     out = args.out or args.run / "diagnosis" / f"{args.agent}_{args.task}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"summary": summary, "episodes": episodes}, indent=2))
