@@ -57,3 +57,18 @@ def test_scale_defaults_to_the_papers():
     assert parser.parse_args(["--quick"]).scale == "quick"
     assert parser.parse_args(["--scale", "tiny"]).scale == "tiny"
     assert SCALES["full"].demos == 500 and SCALES["full"].trials == 25
+
+
+def test_job_records_count_run_time_not_queue_time(tmp_path):
+    import multiprocessing
+    import time
+    from concurrent.futures import ProcessPoolExecutor
+
+    from lerobot_chopsticks.reproduce.pipeline import Stages, _run_jobs
+
+    stages = Stages(tmp_path)
+    jobs = [(f"job:{i}", time.sleep, (0.3,)) for i in range(3)]  # one worker: queued one after another
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        _run_jobs(pool, stages, jobs, "test")
+    seconds = [json.loads(stages.record(name).read_text())["seconds"] for name, *_ in jobs]
+    assert all(0.25 <= s <= 0.5 for s in seconds), seconds  # the last one queued ~0.6 s

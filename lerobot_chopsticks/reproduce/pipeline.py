@@ -258,6 +258,13 @@ def _init_worker() -> None:
         ctypes.CDLL("libc.so.6").prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
+def _timed(fn: Callable, *args) -> tuple[float, dict | None]:
+    """``fn(*args)`` and the seconds it ran, measured in the worker: not the time queued."""
+    start = time.perf_counter()
+    result = fn(*args)
+    return time.perf_counter() - start, result
+
+
 def _run_jobs(
     pool: ProcessPoolExecutor, stages: Stages, jobs: list[tuple[str, Callable, tuple]], desc: str
 ) -> None:
@@ -269,10 +276,11 @@ def _run_jobs(
 
     todo = [job for job in jobs if not stages.done(job[0])]
     with tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="job", file=sys.stdout) as bar:
-        started = {pool.submit(fn, *args): (name, time.perf_counter()) for name, fn, args in todo}
+        started = {pool.submit(_timed, fn, *args): name for name, fn, args in todo}
         for future in as_completed(started):
-            name, t0 = started[future]
-            stages.finish(name, time.perf_counter() - t0, **(future.result() or {}))
+            name = started[future]
+            seconds, result = future.result()
+            stages.finish(name, seconds, **(result or {}))
             bar.set_postfix_str(name)
             bar.update(1)
 
