@@ -4,7 +4,9 @@
 
 Two measurements of an agent trained by ``lerobot-chopsticks reproduce``:
 
-- rollouts on the Table I grid (same seeds, model error on) while a mean-style scripted expert
+- rollouts on the Table I grid (same seeds, model error on; ``--placement random``: random
+  placements from seed VALIDATION_START_SEED, for comparing variants away from the test grid)
+  while a mean-style scripted expert
   labels every visited state (DAgger-style: recorded, never executed). An episode's closing onset
   is its first step whose commanded opening is ``CLOSE_DROP`` below the expert's "open" command
   (the demonstrations' first); reported: success, the tip's height above the object there, and
@@ -31,6 +33,7 @@ import numpy as np
 from lerobot_chopsticks.layout import OBJECT, OPENING, POS
 
 CLOSE_DROP = 0.02  # rad
+VALIDATION_START_SEED = 200_000  # random placements: far from the demonstrations' and the grid's seeds
 DELTAS = (0.0, 0.005, 0.01, 0.02, 0.03)  # rad by which the state's opening is lowered
 
 
@@ -76,14 +79,15 @@ class Agent:
             return self.post(self.policy.select_action(batch)).numpy()
 
 
-def rollout(agent: Agent, task: str, cell: int, episode_length: int, opened: float) -> dict:
+def rollout(agent: Agent, task: str, placement: str, index: int, episode_length: int, opened: float) -> dict:
     from lerobot_chopsticks.reproduce.evaluate import EVAL_START_SEED
     from lerobot_chopsticks.sim.env import ChopsticksEnv
     from lerobot_chopsticks.sim.expert import ScriptedExpert
 
-    env = ChopsticksEnv(task, placement="grid", episode_length=episode_length)
+    env = ChopsticksEnv(task, placement=placement, episode_length=episode_length)
     expert = ScriptedExpert(task, seed=None)
-    obs, _ = env.reset(seed=EVAL_START_SEED + cell)
+    seed = (EVAL_START_SEED if placement == "grid" else VALIDATION_START_SEED) + index
+    obs, _ = env.reset(seed=seed)
     agent.reset()
     states, commands, phases = [], [], []
     done = False
@@ -100,7 +104,7 @@ def rollout(agent: Agent, task: str, cell: int, episode_length: int, opened: flo
     step = onset(np.array(commands)[:, OPENING], opened)
     ensemble_report = getattr(agent.policy, "episode_report", lambda: [{}])()[0]  # bc_knn_ensemble only
     return {
-        "cell": cell,
+        "seed": seed,
         "success": bool(info["is_success"]),
         "onset_step": step,
         "onset_height_mm": None if step is None else round(height_above_object(states[step]), 1),
@@ -153,9 +157,14 @@ def main() -> None:
     parser.add_argument("--run", type=Path, default=Path("outputs/reproduce"), help="a reproduce output dir")
     parser.add_argument("--agent", default="bc_objc", help="agent folder under RUN/train")
     parser.add_argument("--task", default="cube", choices=["cube", "ball20", "ball14"])
-    parser.add_argument("--cells", type=int, default=25, help="grid cells 0..N-1 (and demonstrations used)")
+    parser.add_argument(
+        "--episodes", type=int, default=25, help="rollouts (grid: cells 0..N-1) and demos used"
+    )
+    parser.add_argument("--placement", choices=["grid", "random"], default="grid")
     parser.add_argument("--episode-length", type=int, default=1500)
-    parser.add_argument("--out", type=Path, help="JSON output (default RUN/diagnosis/AGENT_TASK.json)")
+    parser.add_argument(
+        "--out", type=Path, help="JSON output (default RUN/diagnosis/AGENT_TASK[_random].json)"
+    )
     args = parser.parse_args()
 
     import torch
@@ -166,16 +175,17 @@ def main() -> None:
     if not policy_path.is_dir():
         raise SystemExit(f"no trained agent at {policy_path}: run `lerobot-chopsticks reproduce` first")
     agent = Agent(args.task, policy_path)
-    opened, demo_heights, open_states = demonstrations(args.run / "data" / args.task, args.cells)
+    opened, demo_heights, open_states = demonstrations(args.run / "data" / args.task, args.episodes)
     response = opening_response(agent, open_states)
     episodes = [
-        rollout(agent, args.task, cell, args.episode_length, opened)
-        for cell in tqdm(range(args.cells), desc=f"{args.agent} on {args.task}", unit="episode")
+        rollout(agent, args.task, args.placement, index, args.episode_length, opened)
+        for index in tqdm(range(args.episodes), desc=f"{args.agent} on {args.task}", unit="episode")
     ]
     closed = [e for e in episodes if e["onset_step"] is not None]
     summary = {
         "agent": args.agent,
         "task": args.task,
+        "placement": args.placement,
         "success_rate": 100.0 * float(np.mean([e["success"] for e in episodes])),
         "open_command_rad": round(opened, 4),
         "episodes_closing": len(closed),
@@ -193,7 +203,8 @@ def main() -> None:
     if "knn_fraction" in episodes[0]:
         summary["episodes_switching_to_knn"] = sum(e["switches_to_knn"] > 0 for e in episodes)
         summary["median_knn_fraction"] = round(float(np.median([e["knn_fraction"] for e in episodes])), 3)
-    out = args.out or args.run / "diagnosis" / f"{args.agent}_{args.task}.json"
+    suffix = "" if args.placement == "grid" else f"_{args.placement}"
+    out = args.out or args.run / "diagnosis" / f"{args.agent}_{args.task}{suffix}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"summary": summary, "episodes": episodes}, indent=2))
     print(json.dumps(summary, indent=2))
