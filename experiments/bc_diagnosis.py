@@ -52,19 +52,10 @@ class Agent:
     """A ``reproduce`` checkpoint with its processors: states (B, 11) -> commands (B, 8)."""
 
     def __init__(self, task: str, policy_path: Path):
-        from lerobot.configs import PreTrainedConfig
-        from lerobot.policies import make_policy, make_pre_post_processors
-
         from lerobot_chopsticks.envs import ChopsticksEnvConfig
+        from lerobot_chopsticks.reproduce.evaluate import load_policy
 
-        cfg = PreTrainedConfig.from_pretrained(policy_path)
-        cfg.pretrained_path, cfg.device = str(policy_path), "cpu"
-        self.policy = make_policy(cfg, env_cfg=ChopsticksEnvConfig(task=task)).eval()
-        self.pre, self.post = make_pre_post_processors(
-            policy_cfg=cfg,
-            pretrained_path=str(policy_path),
-            preprocessor_overrides={"device_processor": {"device": "cpu"}},
-        )
+        _, self.policy, self.pre, self.post = load_policy(ChopsticksEnvConfig(task=task), policy_path)
 
     def reset(self) -> None:
         for part in (self.policy, self.pre, self.post):
@@ -79,14 +70,13 @@ class Agent:
             return self.post(self.policy.select_action(batch)).numpy()
 
 
-def rollout(agent: Agent, task: str, placement: str, index: int, episode_length: int, opened: float) -> dict:
+def rollout(agent: Agent, env, index: int, opened: float) -> dict:
+    """One episode of ``env`` (a ChopsticksEnv) with the agent; the expert only labels."""
     from lerobot_chopsticks.reproduce.evaluate import EVAL_START_SEED
-    from lerobot_chopsticks.sim.env import ChopsticksEnv
     from lerobot_chopsticks.sim.expert import ScriptedExpert
 
-    env = ChopsticksEnv(task, placement=placement, episode_length=episode_length)
-    expert = ScriptedExpert(task, seed=None)
-    seed = (EVAL_START_SEED if placement == "grid" else VALIDATION_START_SEED) + index
+    expert = ScriptedExpert(env.task, seed=None)
+    seed = (EVAL_START_SEED if env.placement == "grid" else VALIDATION_START_SEED) + index
     obs, _ = env.reset(seed=seed)
     agent.reset()
     states, commands, phases = [], [], []
@@ -100,7 +90,6 @@ def rollout(agent: Agent, task: str, placement: str, index: int, episode_length:
         phases.append(expert.phase)
         obs, _, terminated, truncated, info = env.step(action)
         done = terminated or truncated
-    env.close()
     step = onset(np.array(commands)[:, OPENING], opened)
     ensemble_report = getattr(agent.policy, "episode_report", lambda: [{}])()[0]  # bc_knn_ensemble only
     return {
@@ -170,17 +159,22 @@ def main() -> None:
     import torch
     from tqdm import tqdm
 
+    from lerobot_chopsticks.reproduce.pipeline import pretrained_path
+    from lerobot_chopsticks.sim.env import ChopsticksEnv
+
     torch.set_num_threads(1)
-    policy_path = args.run / "train" / args.agent / args.task / "checkpoints" / "last" / "pretrained_model"
+    policy_path = pretrained_path(args.run, args.agent, args.task)
     if not policy_path.is_dir():
         raise SystemExit(f"no trained agent at {policy_path}: run `lerobot-chopsticks reproduce` first")
     agent = Agent(args.task, policy_path)
     opened, demo_heights, open_states = demonstrations(args.run / "data" / args.task, args.episodes)
     response = opening_response(agent, open_states)
+    env = ChopsticksEnv(args.task, placement=args.placement, episode_length=args.episode_length)
     episodes = [
-        rollout(agent, args.task, args.placement, index, args.episode_length, opened)
+        rollout(agent, env, index, opened)
         for index in tqdm(range(args.episodes), desc=f"{args.agent} on {args.task}", unit="episode")
     ]
+    env.close()
     closed = [e for e in episodes if e["onset_step"] is not None]
     summary = {
         "agent": args.agent,

@@ -47,6 +47,32 @@ class EvalResult:
         }
 
 
+def load_policy(env_cfg, policy_path: Path | None) -> tuple:
+    """``(config, policy, preprocessor, postprocessor)`` on the CPU, in eval mode, of a trained
+    policy (``policy_path``: a ``pretrained_model`` folder) or, for ``None``, the scripted expert."""
+    from lerobot.configs import PreTrainedConfig
+    from lerobot.policies import make_policy, make_pre_post_processors
+
+    from lerobot_chopsticks.policies.chopsticks_expert.configuration_chopsticks_expert import (
+        ChopsticksExpertConfig,
+    )
+
+    if policy_path is None:
+        policy_cfg = ChopsticksExpertConfig(task=env_cfg.task, device="cpu")
+    else:
+        policy_cfg = PreTrainedConfig.from_pretrained(policy_path)
+        policy_cfg.pretrained_path = str(policy_path)
+        policy_cfg.device = "cpu"
+    policy = make_policy(policy_cfg, env_cfg=env_cfg)
+    policy.eval()
+    preprocessor, postprocessor = make_pre_post_processors(
+        policy_cfg=policy_cfg,
+        pretrained_path=policy_cfg.pretrained_path,
+        preprocessor_overrides={"device_processor": {"device": "cpu"}},
+    )
+    return policy_cfg, policy, preprocessor, postprocessor
+
+
 def evaluate_policy(
     task: str,
     policy_path: Path | None,
@@ -58,38 +84,21 @@ def evaluate_policy(
     """Run a trained policy (``policy_path``: a ``pretrained_model`` folder) or, for ``None``,
     the scripted expert (mean style) for ``trials`` grid placements of ``task``."""
     import torch
-    from lerobot.configs import PreTrainedConfig
     from lerobot.envs import make_env, make_env_pre_post_processors
-    from lerobot.policies import make_policy, make_pre_post_processors
     from lerobot.scripts.lerobot_eval import eval_policy
     from lerobot.utils.constants import OBS_STATE
 
     from lerobot_chopsticks.envs import ChopsticksEnvConfig
-    from lerobot_chopsticks.policies.chopsticks_expert.configuration_chopsticks_expert import (
-        ChopsticksExpertConfig,
-    )
     from lerobot_chopsticks.sim.scene import build_model, plate_from_model
 
     torch.set_num_threads(1)  # one process per core; tiny networks gain nothing from threads
     env_cfg = ChopsticksEnvConfig(
         task=task, placement="grid", episode_length=episode_length, model_error=model_error
     )
-    if policy_path is None:
-        policy_cfg = ChopsticksExpertConfig(task=task, device="cpu")
-    else:
-        policy_cfg = PreTrainedConfig.from_pretrained(policy_path)
-        policy_cfg.pretrained_path = str(policy_path)
-        policy_cfg.device = "cpu"
     envs = make_env(env_cfg, n_envs=min(batch_size, trials), use_async_envs=False)
     vec_env = next(iter(next(iter(envs.values())).values()))
     try:
-        policy = make_policy(policy_cfg, env_cfg=env_cfg)
-        policy.eval()
-        preprocessor, postprocessor = make_pre_post_processors(
-            policy_cfg=policy_cfg,
-            pretrained_path=policy_cfg.pretrained_path,
-            preprocessor_overrides={"device_processor": {"device": "cpu"}},
-        )
+        policy_cfg, policy, preprocessor, postprocessor = load_policy(env_cfg, policy_path)
         env_pre, env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
         with torch.no_grad():
             info = eval_policy(
