@@ -1,0 +1,289 @@
+"""Decisive experiments on why BC fails (issue #11): in-process BC training, rollouts, DAgger.
+
+    .venv/bin/python experiments/bc_study.py open-loop --data outputs/x/data/cube
+    .venv/bin/python experiments/bc_study.py rollouts --data outputs/x/data/cube [--eta 0.1]
+    .venv/bin/python experiments/bc_study.py dagger --data outputs/x/data/cube --rounds 4
+
+The trainer is a bare in-memory loop over the project's own BC network and loss
+(``policies/noise_bc``), the frame transform of ``frames.py`` and the env of ``sim/env.py``; it is
+~20x faster than ``lerobot-train`` and is for sweeps only (every agent of the final table is trained
+by ``lerobot-train``). Evaluation is on validation placements: uniform random, seeds
+``VALIDATION_START_SEED`` + i (never the Table I grid). DAgger's own rollouts use seeds from
+``DAGGER_START_SEED``; its labeller is the mean-style scripted expert run in shadow along the
+learner's trajectory (its phase counters follow the learner's states).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from lerobot_chopsticks.frames import action_from_object_frame, action_to_object_frame, state_to_object_frame
+from lerobot_chopsticks.layout import OBJECT, OPENING, POS, QUAT
+from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import BCSettings
+from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import BCNetwork, bc_loss, noise_dims_mask
+
+VALIDATION_START_SEED = 200_000
+DAGGER_START_SEED = 300_000
+
+
+@dataclass
+class Demos:
+    states: np.ndarray  # (N, 11) robot frame
+    actions: np.ndarray  # (N, 8) robot frame
+    episode: np.ndarray  # (N,)
+
+
+def load_demos(root: Path, episodes: int | None = None) -> Demos:
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(sorted((root / "data").rglob("*.parquet")), columns=None)
+    states = np.stack(table.column("observation.state").to_numpy(zero_copy_only=False)).astype(np.float64)
+    actions = np.stack(table.column("action").to_numpy(zero_copy_only=False)).astype(np.float64)
+    episode = table.column("episode_index").to_numpy()
+    if episodes is not None:
+        keep = episode < episodes
+        states, actions, episode = states[keep], actions[keep], episode[keep]
+    return Demos(states, actions, episode)
+
+
+def to_frame(states: np.ndarray, actions: np.ndarray | None, frame: str):
+    s = torch.as_tensor(states, dtype=torch.float32)
+    a = None if actions is None else torch.as_tensor(actions, dtype=torch.float32)
+    if frame == "object":
+        origin = s[:, OBJECT]
+        s = state_to_object_frame(s)
+        a = None if a is None else action_to_object_frame(a, origin)
+    return s, a
+
+
+def train(
+    states: np.ndarray,
+    actions: np.ndarray,
+    settings: BCSettings,
+    frame: str = "object",
+    steps: int = 10_000,
+    batch: int = 256,
+    seed: int = 1000,
+    lr: float = 1e-3,
+    weights: np.ndarray | None = None,
+) -> BCNetwork:
+    """The project's BC network trained on (states, actions) with its own loss and noise."""
+    torch.manual_seed(seed)
+    s, a = to_frame(states, actions, frame)
+    net = BCNetwork(settings.hidden_dims)
+    std, mean = s.std(0), s.mean(0)
+    net.set_state_stats({"mean": mean.numpy(), "std": std.numpy()})
+    dims = noise_dims_mask(settings.noise_dims)
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    gen = torch.Generator().manual_seed(seed)
+    probs = None if weights is None else torch.as_tensor(weights / weights.sum(), dtype=torch.float64)
+    net.train()
+    for _ in range(steps):
+        if probs is None:
+            idx = torch.randint(len(s), (batch,), generator=gen)
+        else:
+            idx = torch.multinomial(probs, batch, replacement=True, generator=gen)
+        loss, _ = bc_loss(net, settings, dims, s[idx], a[idx], add_noise=settings.noise_eta > 0)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    net.eval()
+    return net
+
+
+class Learner:
+    """A trained network as a robot-frame policy: state (11,) -> action (8,)."""
+
+    def __init__(self, net: BCNetwork, frame: str):
+        self.net, self.frame = net, frame
+
+    def __call__(self, states: np.ndarray) -> np.ndarray:
+        states = np.atleast_2d(states)
+        with torch.no_grad():
+            s, _ = to_frame(states, None, self.frame)
+            out = self.net(s)
+            if self.frame == "object":
+                out = action_from_object_frame(out, torch.as_tensor(states[:, OBJECT], dtype=torch.float32))
+        return out.numpy().astype(np.float64)
+
+
+@dataclass
+class Episode:
+    seed: int
+    success: bool
+    steps: int
+    states: np.ndarray = field(repr=False)
+    labels: np.ndarray = field(repr=False)  # the shadow expert's actions at the visited states
+    phases: list[str] = field(repr=False)
+
+
+def rollout(env, policy, task: str, seed: int, beta: float = 0.0, rng=None) -> Episode:
+    """One episode of ``policy`` (or, with probability ``beta`` per step, the expert) with the
+    mean-style expert labelling every visited state in shadow."""
+    from lerobot_chopsticks.sim.expert import ScriptedExpert
+
+    expert = ScriptedExpert(task, seed=None)
+    obs, _ = env.reset(seed=seed)
+    states, labels, phases = [], [], []
+    done, info, n = False, {}, 0
+    while not done:
+        state = obs["agent_pos"]
+        label = expert.act(state)
+        action = label if (beta > 0 and rng.random() < beta) else policy(state)[0]
+        states.append(state)
+        labels.append(label)
+        phases.append(expert.phase)
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+        n += 1
+    return Episode(seed, bool(info["is_success"]), n, np.array(states), np.array(labels), phases)
+
+
+def evaluate(policy, task: str, episodes: int, start_seed: int = VALIDATION_START_SEED, **env_kw) -> list[Episode]:
+    from lerobot_chopsticks.sim.env import ChopsticksEnv
+
+    env = ChopsticksEnv(task, placement="random", **env_kw)
+    out = [rollout(env, policy, task, start_seed + i) for i in range(episodes)]
+    env.close()
+    return out
+
+
+def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate, in percent."""
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (round(100 * (centre - half), 1), round(100 * (centre + half), 1))
+
+
+def summarise(episodes: list[Episode]) -> dict:
+    k = sum(e.success for e in episodes)
+    return {"success": f"{k}/{len(episodes)}", "rate": 100.0 * k / len(episodes), "ci95": wilson(k, len(episodes))}
+
+
+# ----------------------------------------------------------------------------- open loop
+def phase_of_demos(demos: Demos, task: str) -> list[str]:
+    """The mean-style expert's phase at each demonstration state (its counters run per episode)."""
+    from lerobot_chopsticks.sim.expert import ScriptedExpert
+
+    expert = ScriptedExpert(task, seed=None)
+    phases, last = [], None
+    for s, e in zip(demos.states, demos.episode, strict=True):
+        if e != last:
+            expert.reset(None)
+            last = e
+        expert.act(s)
+        phases.append(expert.phase)
+    return phases
+
+
+def open_loop_errors(policy, states, actions, phases) -> dict:
+    pred = policy(states)
+    err_pos = 1000 * np.linalg.norm(pred[:, POS] - actions[:, POS], axis=1)
+    step = 1000 * np.linalg.norm(actions[:, POS] - states[:, POS], axis=1)
+    dot = np.abs((pred[:, QUAT] * actions[:, QUAT]).sum(1)).clip(max=1)
+    err_rot = np.degrees(2 * np.arccos(dot))
+    err_open = 1000 * (pred[:, OPENING] - actions[:, OPENING])
+    out = {}
+    phases = np.array(phases)
+    for ph in ("approach", "descend", "close", "lift", "all"):
+        m = np.ones(len(phases), bool) if ph == "all" else phases == ph
+        if not m.any():
+            continue
+        out[ph] = {
+            "frames": int(m.sum()),
+            "pos_err_mm_median": round(float(np.median(err_pos[m])), 2),
+            "cmd_step_mm_median": round(float(np.median(step[m])), 2),
+            "rot_err_deg_median": round(float(np.median(err_rot[m])), 2),
+            "opening_err_mrad_median": round(float(np.median(err_open[m])), 1),
+            "opening_abs_err_mrad_p90": round(float(np.percentile(np.abs(err_open[m]), 90)), 1),
+        }
+    return out
+
+
+def settings_from(args) -> BCSettings:
+    s = BCSettings(noise_eta=args.eta)
+    if args.hidden:
+        s.hidden_dims = [int(h) for h in args.hidden.split("x")]
+    if args.opening_weight is not None:
+        s.opening_weight = args.opening_weight
+    return s
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("mode", choices=["open-loop", "rollouts", "dagger"])
+    p.add_argument("--data", type=Path, required=True, help="a collected dataset root (one object)")
+    p.add_argument("--task", default="cube")
+    p.add_argument("--demos", type=int, default=None, help="first N demonstrations (default all)")
+    p.add_argument("--frame", default="object", choices=["robot", "object"])
+    p.add_argument("--eta", type=float, default=0.0)
+    p.add_argument("--hidden", default="", help="e.g. 64x32")
+    p.add_argument("--opening-weight", type=float, default=None)
+    p.add_argument("--steps", type=int, default=10_000)
+    p.add_argument("--seed", type=int, default=1000)
+    p.add_argument("--episodes", type=int, default=25, help="validation rollouts")
+    p.add_argument("--rounds", type=int, default=4, help="DAgger rounds")
+    p.add_argument("--round-episodes", type=int, default=50, help="DAgger rollouts per round")
+    p.add_argument("--no-model-error", action="store_true")
+    p.add_argument("--out", type=Path, default=None, help="JSON output")
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    env_kw = {"model_error": 0.0, "actuation_noise": 0.0} if args.no_model_error else {}
+    settings = settings_from(args)
+    demos = load_demos(args.data, args.demos)
+    n_eps = len(np.unique(demos.episode))
+    t0 = time.time()
+    result: dict = {"args": {k: str(v) for k, v in vars(args).items()}, "settings": asdict(settings)}
+
+    if args.mode == "open-loop":
+        held = demos.episode >= int(0.9 * n_eps)
+        net = train(demos.states[~held], demos.actions[~held], settings, args.frame, args.steps, seed=args.seed)
+        phases = phase_of_demos(Demos(demos.states[held], demos.actions[held], demos.episode[held]), args.task)
+        result["held_out"] = open_loop_errors(Learner(net, args.frame), demos.states[held], demos.actions[held], phases)
+        phases_train = phase_of_demos(Demos(demos.states[~held], demos.actions[~held], demos.episode[~held]), args.task)
+        result["train"] = open_loop_errors(Learner(net, args.frame), demos.states[~held], demos.actions[~held], phases_train)
+    elif args.mode == "rollouts":
+        net = train(demos.states, demos.actions, settings, args.frame, args.steps, seed=args.seed)
+        eps = evaluate(Learner(net, args.frame), args.task, args.episodes, **env_kw)
+        result["validation"] = summarise(eps)
+    else:
+        from lerobot_chopsticks.sim.env import ChopsticksEnv
+
+        states, labels = demos.states, demos.actions
+        env = ChopsticksEnv(args.task, placement="random", **env_kw)
+        rounds = []
+        seed = DAGGER_START_SEED
+        for r in range(args.rounds + 1):
+            net = train(states, labels, settings, args.frame, args.steps, seed=args.seed)
+            learner = Learner(net, args.frame)
+            val = summarise(evaluate(learner, args.task, args.episodes, **env_kw))
+            rounds.append({"round": r, "labels": len(states), "validation": val, "elapsed_s": round(time.time() - t0)})
+            print(json.dumps(rounds[-1]), flush=True)
+            if r == args.rounds:
+                break
+            new = [rollout(env, learner, args.task, seed + i) for i in range(args.round_episodes)]
+            seed += args.round_episodes
+            rounds[-1]["rollout_success"] = summarise(new)["success"]
+            states = np.concatenate([states] + [e.states for e in new])
+            labels = np.concatenate([labels] + [e.labels for e in new])
+        result["rounds"] = rounds
+    result["elapsed_s"] = round(time.time() - t0)
+    text = json.dumps(result, indent=1)
+    print(text)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+
+
+if __name__ == "__main__":
+    main()
