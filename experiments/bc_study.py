@@ -27,7 +27,14 @@ import torch
 from lerobot_chopsticks.frames import action_from_object_frame, action_to_object_frame, state_to_object_frame
 from lerobot_chopsticks.layout import OBJECT, OPENING, POS, QUAT
 from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import BCSettings
-from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import BCNetwork, bc_loss, noise_dims_mask
+from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import (
+    MIN_STD,
+    BCNetwork,
+    bc_loss,
+    noise_dims_mask,
+)
+from torch import Tensor
+from torch.nn.functional import normalize
 
 VALIDATION_START_SEED = 200_000
 DAGGER_START_SEED = 300_000
@@ -41,7 +48,14 @@ class Demos:
 
 
 def load_demos(root: Path, episodes: int | None = None) -> Demos:
+    """A collected dataset's frames, or an ``.npz`` written by ``noisy-demos``."""
     import pyarrow.parquet as pq
+
+    if root.suffix == ".npz":
+        z = np.load(root)
+        d = Demos(z["states"], z["actions"], z["episode"])
+        keep = np.ones(len(d.episode), bool) if episodes is None else d.episode < episodes
+        return Demos(d.states[keep], d.actions[keep], d.episode[keep])
 
     table = pq.read_table(sorted((root / "data").rglob("*.parquet")), columns=None)
     states = np.stack(table.column("observation.state").to_numpy(zero_copy_only=False)).astype(np.float64)
@@ -63,6 +77,19 @@ def to_frame(states: np.ndarray, actions: np.ndarray | None, frame: str):
     return s, a
 
 
+class ResidualBCNetwork(BCNetwork):
+    """The BC network with a skip connection: target pose = state's pose + MLP output (the
+    quaternion renormalised). Same inputs, outputs, loss and noise; only the parametrisation."""
+
+    def forward(self, state: Tensor) -> Tensor:
+        scale = torch.where(self.state_std > MIN_STD, self.state_std, torch.ones_like(self.state_std))
+        out = self.mlp((state - self.state_mean) / scale)
+        pos = state[:, POS] + 0.01 * out[:, POS]  # metres: the MLP's unit output is 1 cm
+        quat = normalize(state[:, QUAT] + 0.1 * out[:, QUAT], dim=-1)
+        opening = state[:, OPENING : OPENING + 1] + 0.1 * out[:, OPENING : OPENING + 1]
+        return torch.cat([pos, quat, opening], dim=-1)
+
+
 def train(
     states: np.ndarray,
     actions: np.ndarray,
@@ -73,11 +100,12 @@ def train(
     seed: int = 1000,
     lr: float = 1e-3,
     weights: np.ndarray | None = None,
+    residual: bool = False,
 ) -> BCNetwork:
     """The project's BC network trained on (states, actions) with its own loss and noise."""
     torch.manual_seed(seed)
     s, a = to_frame(states, actions, frame)
-    net = BCNetwork(settings.hidden_dims)
+    net = (ResidualBCNetwork if residual else BCNetwork)(settings.hidden_dims)
     std, mean = s.std(0), s.mean(0)
     net.set_state_stats({"mean": mean.numpy(), "std": std.numpy()})
     dims = noise_dims_mask(settings.noise_dims)
@@ -170,6 +198,71 @@ def summarise(episodes: list[Episode]) -> dict:
     return {"success": f"{k}/{len(episodes)}", "rate": 100.0 * k / len(episodes), "ci95": wilson(k, len(episodes))}
 
 
+# ----------------------------------------------------------------------------- noisy demonstrations
+class OUNoise:
+    """Temporally correlated noise on the executed pose command (position m, opening rad)."""
+
+    def __init__(self, rng, pos_std: float, open_std: float, rho: float):
+        self.rng, self.rho = rng, rho
+        self.std = np.array([pos_std] * 3 + [0.0] * 4 + [open_std])
+        self.n = np.zeros(8)
+
+    def reset(self) -> None:
+        self.n = self.rng.normal(0.0, 1.0, 8) * self.std
+
+    def __call__(self) -> np.ndarray:
+        self.n = self.rho * self.n + np.sqrt(1 - self.rho**2) * self.rng.normal(0.0, 1.0, 8) * self.std
+        return self.n
+
+
+def noisy_demos(task: str, episodes: int, pos_std: float, open_std: float, rho: float, out: Path):
+    """Expert demonstrations (seeded styles, random placements, seeds 0..) whose executed command
+    carries OU noise. Two files from the same rollouts: ``out`` labels the states with the clean
+    expert action (DART), ``out`` with ``_executed`` added with the executed one (a noisy human
+    operator's recorded command). Failed episodes are dropped, as the collector drops them."""
+    from tqdm import tqdm
+
+    from lerobot_chopsticks.sim.env import ChopsticksEnv
+    from lerobot_chopsticks.sim.expert import ScriptedExpert
+
+    env = ChopsticksEnv(task, placement="random")
+    expert = ScriptedExpert(task)
+    noise = OUNoise(np.random.default_rng(12345), pos_std, open_std, rho)
+    S, A, X, E = [], [], [], []
+    seed, kept = 0, 0
+    bar = tqdm(total=episodes, desc="noisy demos")
+    while kept < episodes:
+        obs, _ = env.reset(seed=seed)
+        expert.reset(seed)
+        noise.reset()
+        states, labels, executions = [], [], []
+        while True:
+            state = obs["agent_pos"]
+            clean = expert.act(state)
+            executed = clean + noise()
+            executed[OPENING] = np.clip(executed[OPENING], 0.0, 0.4)
+            states.append(state)
+            labels.append(clean)
+            executions.append(executed)
+            obs, _, terminated, truncated, info = env.step(executed)
+            if terminated or truncated:
+                break
+        seed += 1
+        if info["is_success"]:
+            S.append(np.array(states))
+            A.append(np.array(labels))
+            X.append(np.array(executions))
+            E.append(np.full(len(states), kept))
+            kept += 1
+            bar.update(1)
+    bar.close()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(out, states=np.concatenate(S), actions=np.concatenate(A), episode=np.concatenate(E))
+    executed_out = out.with_name(out.stem + "_executed.npz")
+    np.savez(executed_out, states=np.concatenate(S), actions=np.concatenate(X), episode=np.concatenate(E))
+    return {"kept": kept, "simulated": seed}
+
+
 # ----------------------------------------------------------------------------- open loop
 def phase_of_demos(demos: Demos, task: str) -> list[str]:
     """The mean-style expert's phase at each demonstration state (its counters run per episode)."""
@@ -216,18 +309,23 @@ def settings_from(args) -> BCSettings:
         s.hidden_dims = [int(h) for h in args.hidden.split("x")]
     if args.opening_weight is not None:
         s.opening_weight = args.opening_weight
+    if args.noise_dims:
+        s.noise_dims = args.noise_dims.split(",")
+    s.noise_fraction = args.noise_fraction
     return s
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("mode", choices=["open-loop", "rollouts", "dagger"])
+    p.add_argument("mode", choices=["open-loop", "rollouts", "dagger", "noisy-demos"])
     p.add_argument("--data", type=Path, required=True, help="a collected dataset root (one object)")
     p.add_argument("--task", default="cube")
     p.add_argument("--demos", type=int, default=None, help="first N demonstrations (default all)")
     p.add_argument("--frame", default="object", choices=["robot", "object"])
     p.add_argument("--eta", type=float, default=0.0)
     p.add_argument("--hidden", default="", help="e.g. 64x32")
+    p.add_argument("--noise-dims", default="", help="comma-separated state names (default all)")
+    p.add_argument("--noise-fraction", type=float, default=0.2)
     p.add_argument("--opening-weight", type=float, default=None)
     p.add_argument("--steps", type=int, default=10_000)
     p.add_argument("--seed", type=int, default=1000)
@@ -235,11 +333,21 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=4, help="DAgger rounds")
     p.add_argument("--round-episodes", type=int, default=50, help="DAgger rollouts per round")
     p.add_argument("--no-model-error", action="store_true")
+    p.add_argument("--residual", action="store_true", help="skip connection: target = state pose + MLP")
+    p.add_argument("--save", type=Path, default=None, help="save the (last) network's state_dict here")
     p.add_argument("--out", type=Path, default=None, help="JSON output")
+    p.add_argument("--pos-noise", type=float, default=0.003, help="noisy-demos: m")
+    p.add_argument("--open-noise", type=float, default=0.015, help="noisy-demos: rad")
+    p.add_argument("--rho", type=float, default=0.95, help="noisy-demos: per-step correlation")
+    p.add_argument("--npz", type=Path, default=None, help="noisy-demos: output file")
     args = p.parse_args()
     torch.set_num_threads(1)
     env_kw = {"model_error": 0.0, "actuation_noise": 0.0} if args.no_model_error else {}
     settings = settings_from(args)
+    if args.mode == "noisy-demos":
+        n = args.demos or 500
+        print(json.dumps(noisy_demos(args.task, n, args.pos_noise, args.open_noise, args.rho, args.npz)))
+        return
     demos = load_demos(args.data, args.demos)
     n_eps = len(np.unique(demos.episode))
     t0 = time.time()
@@ -253,7 +361,9 @@ def main() -> None:
         phases_train = phase_of_demos(Demos(demos.states[~held], demos.actions[~held], demos.episode[~held]), args.task)
         result["train"] = open_loop_errors(Learner(net, args.frame), demos.states[~held], demos.actions[~held], phases_train)
     elif args.mode == "rollouts":
-        net = train(demos.states, demos.actions, settings, args.frame, args.steps, seed=args.seed)
+        net = train(demos.states, demos.actions, settings, args.frame, args.steps, seed=args.seed, residual=args.residual)
+        if args.save:
+            torch.save(net.state_dict(), args.save)
         eps = evaluate(Learner(net, args.frame), args.task, args.episodes, **env_kw)
         result["validation"] = summarise(eps)
     else:
@@ -264,7 +374,9 @@ def main() -> None:
         rounds = []
         seed = DAGGER_START_SEED
         for r in range(args.rounds + 1):
-            net = train(states, labels, settings, args.frame, args.steps, seed=args.seed)
+            net = train(states, labels, settings, args.frame, args.steps, seed=args.seed, residual=args.residual)
+            if args.save:
+                torch.save(net.state_dict(), args.save.with_name(f"{args.save.stem}_round{r}.pt"))
             learner = Learner(net, args.frame)
             val = summarise(evaluate(learner, args.task, args.episodes, **env_kw))
             rounds.append({"round": r, "labels": len(states), "validation": val, "elapsed_s": round(time.time() - t0)})
@@ -276,6 +388,8 @@ def main() -> None:
             rounds[-1]["rollout_success"] = summarise(new)["success"]
             states = np.concatenate([states] + [e.states for e in new])
             labels = np.concatenate([labels] + [e.labels for e in new])
+            if args.save:
+                np.savez(args.save.with_name(f"{args.save.stem}_data.npz"), states=states, actions=labels)
         result["rounds"] = rounds
     result["elapsed_s"] = round(time.time() - t0)
     text = json.dumps(result, indent=1)
