@@ -19,6 +19,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "lerobot_chopsticks.data.convert",
         "convert raw demonstrations (.npz/.csv) to a LeRobotDataset",
     ),
+    "upgrade": (
+        "lerobot_chopsticks.data.upgrade",
+        "add observation.environment_state to an older or lerobot-record dataset",
+    ),
     "reproduce": ("lerobot_chopsticks.reproduce.pipeline", "reproduce the paper's Table I and figures"),
     "info": ("lerobot_chopsticks.info", "print the types this plugin registers with LeRobot"),
 }

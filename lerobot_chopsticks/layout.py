@@ -7,6 +7,8 @@ Positions are the bottom (fixed) chopstick's tip and the object's centre in the 
 base frame; the quaternion is the orientation of the chopsticks frame (x along the bottom
 stick towards its tip, z normal to the plane in which the sticks open), canonicalised to
 qw >= 0; the opening is the hinge angle between the sticks (0 = tips together).
+Datasets and the env also give the object position alone (``OBJECT``, ``OBJECT_NAMES``) as
+``observation.environment_state``, the key LeRobot's ACT and Diffusion Policy read.
 Every module that needs these indices or names imports them from here.
 """
 

@@ -69,11 +69,12 @@ def test_quaternion_canonicalisation():
     np.testing.assert_array_equal(state[layout.OBJECT], [0.4, 0.1, 0.01])
 
 
-def test_observation_is_the_11d_state_in_layout_order():
+def test_observation_is_the_11d_state_in_layout_order_and_the_object_position():
     env = exact_env()
     obs, _ = env.reset(seed=3)
-    assert set(obs) == {"agent_pos"} and obs["agent_pos"].shape == (11,)
+    assert set(obs) == {"agent_pos", "environment_state"} and obs["agent_pos"].shape == (11,)
     assert obs["agent_pos"].dtype == np.float64 and obs in env.observation_space
+    np.testing.assert_array_equal(obs["environment_state"], obs["agent_pos"][layout.OBJECT])
     for _ in range(20):
         obs, *_ = env.step(hold_action(env) + np.r_[0.002, 0.0, 0.0, np.zeros(5)])
     state, data = obs["agent_pos"], env.data
@@ -268,5 +269,24 @@ def test_env_config_names_the_camera_like_the_datasets():
     from lerobot_chopsticks.envs import ChopsticksEnvConfig
 
     features = env_to_policy_features(ChopsticksEnvConfig(obs_type="pixels_state", camera="front"))
-    assert set(features) == {"action", "observation.state", "observation.images.front"}
+    assert set(features) == {
+        "action",
+        "observation.state",
+        "observation.environment_state",
+        "observation.images.front",
+    }
     assert tuple(features["observation.state"].shape) == (11,)
+
+
+@pytest.mark.parametrize(("obs_type", "camera_shape"), [("state", None), ("pixels_state", (240, 320, 3))])
+def test_env_gives_a_policy_every_input_of_the_datasets(obs_type, camera_shape):
+    """A policy trained on a dataset (its input features) evaluates in the env with no extra flag."""
+    from lerobot.envs import env_to_policy_features
+    from lerobot.utils.feature_utils import dataset_to_policy_features
+
+    from lerobot_chopsticks.data.features import dataset_features
+    from lerobot_chopsticks.envs import ChopsticksEnvConfig
+
+    from_env = env_to_policy_features(ChopsticksEnvConfig(obs_type=obs_type))
+    from_dataset = dataset_to_policy_features(dataset_features(camera_shape))
+    assert from_env == from_dataset

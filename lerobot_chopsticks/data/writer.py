@@ -27,10 +27,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
-from lerobot.utils.constants import ACTION, DEFAULT_FEATURES, OBS_STATE
+from lerobot.utils.constants import ACTION, DEFAULT_FEATURES, OBS_ENV_STATE, OBS_STATE
 
 from lerobot_chopsticks.data.features import CAMERA, FPS, ROBOT_TYPE, dataset_features
 from lerobot_chopsticks.data.trajectory import EpisodeInfo, Trajectory
+from lerobot_chopsticks.layout import OBJECT
 
 IMAGE_KEY = f"observation.images.{CAMERA}"
 EPISODES_DIR = "meta/episodes"
@@ -95,10 +96,16 @@ def _comparable(features: dict) -> dict:
 
 
 def check_appendable(
-    meta: LeRobotDatasetMetadata, camera_shape: tuple[int, int, int] | None, object_name: str
+    meta: LeRobotDatasetMetadata, camera_shape: tuple[int, int, int] | None, object_name: str, root: Path
 ) -> None:
-    """Raise ValueError unless trajectories of ``object_name`` with these features can be appended."""
+    """Raise ValueError unless trajectories of ``object_name`` with these features can be appended
+    to the dataset at ``root`` (``meta`` may be of its staging copy)."""
     expected = _comparable(dataset_features(camera_shape))
+    if OBS_ENV_STATE not in meta.features and OBS_STATE in meta.features:
+        raise ValueError(
+            f"cannot append, the dataset has no {OBS_ENV_STATE} (written before it was added, or by "
+            f"lerobot-record); add it first with: lerobot-chopsticks upgrade {root}"
+        )
     if meta.fps != FPS or _comparable(meta.features) != expected:
         raise ValueError(
             f"cannot append, the dataset has fps {meta.fps} and features {_comparable(meta.features)}, "
@@ -148,7 +155,7 @@ def _skip_noop_image_embedding() -> Iterator[None]:
         dataset_writer.embed_images = original
 
 
-def _move_into_place(work: Path, root: Path, staging: Path) -> None:
+def move_into_place(work: Path, root: Path, staging: Path) -> None:
     if root.exists():
         previous = staging / "previous"
         root.rename(previous)
@@ -175,11 +182,13 @@ def _check_target(root: Path, mode: str) -> None:
         raise DatasetExistsError(f"{root} exists and is not a LeRobotDataset; refusing to overwrite it")
 
 
-def _open(work: Path, repo_id: str, first: Trajectory, resumed: LeRobotDataset | None) -> LeRobotDataset:
+def _open(
+    work: Path, root: Path, repo_id: str, first: Trajectory, resumed: LeRobotDataset | None
+) -> LeRobotDataset:
     """The dataset that takes ``first``: ``resumed`` if its features and task match, else a new one."""
     camera_shape = None if first.images is None else tuple(first.images.shape[1:])
     if resumed is not None:
-        check_appendable(resumed.meta, camera_shape, first.info.object)
+        check_appendable(resumed.meta, camera_shape, first.info.object, root)
         return resumed
     features = dataset_features(camera_shape)
     return LeRobotDataset.create(
@@ -221,7 +230,7 @@ def write_dataset(
                     raise ValueError(f"{traj.info.source}: object '{traj.info.object}', not '{object_name}'")
                 if dataset is None:
                     try:
-                        dataset = _open(work, repo_id, traj, resumed)
+                        dataset = _open(work, root, repo_id, traj, resumed)
                     except ValueError as err:
                         raise ValueError(f"{root}: {err}") from None
                 _save_episode(dataset, traj, task)
@@ -236,7 +245,7 @@ def write_dataset(
         summary = WriteSummary(
             root, len(infos), frames, dataset.meta.total_episodes, dataset.meta.total_frames
         )
-        _move_into_place(work, root, staging)
+        move_into_place(work, root, staging)
     except BaseException:
         opened = dataset if dataset is not None else resumed
         if opened is not None:  # close LeRobot's writers now, not in __del__ after the cleanup
@@ -252,7 +261,7 @@ def _save_episode(dataset: LeRobotDataset, traj: Trajectory, task: str) -> None:
     states = traj.states.astype(np.float32)
     actions = traj.actions.astype(np.float32)
     for i in range(len(traj)):
-        frame = {OBS_STATE: states[i], ACTION: actions[i], "task": task}
+        frame = {OBS_STATE: states[i], OBS_ENV_STATE: states[i, OBJECT], ACTION: actions[i], "task": task}
         if traj.images is not None:
             frame[IMAGE_KEY] = traj.images[i]
         dataset.add_frame(frame)

@@ -6,9 +6,9 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 
-from lerobot_chopsticks.layout import ACTION_DIM, STATE_DIM
+from lerobot_chopsticks.layout import ACTION_DIM, OBJECT_NAMES, STATE_DIM
 
 GYM_ID = "lerobot_chopsticks/ChopsticksPick-v0"
 
@@ -38,9 +38,12 @@ class ChopsticksEnvConfig(EnvConfig):
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,)),
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(STATE_DIM,)),
+            "environment_state": PolicyFeature(type=FeatureType.ENV, shape=(len(OBJECT_NAMES),)),
         }
     )
-    features_map: dict[str, str] = field(default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE})
+    features_map: dict[str, str] = field(
+        default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE, "environment_state": OBS_ENV_STATE}
+    )
 
     def __post_init__(self):
         if self.obs_type == "pixels_state":

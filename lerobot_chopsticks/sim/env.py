@@ -126,8 +126,13 @@ class ChopsticksEnv(gym.Env):
             high=np.array([*WORKSPACE_HIGH, 1, 1, 1, 1, OPENING_RANGE[1]], dtype=np.float32),
             dtype=np.float32,
         )
+        # LeRobot maps "agent_pos" to observation.state and "environment_state" (the object
+        # position, also the state's last three) to observation.environment_state.
         spaces: dict[str, gym.Space] = {
-            "agent_pos": gym.spaces.Box(-np.inf, np.inf, shape=(layout.STATE_DIM,), dtype=np.float64)
+            "agent_pos": gym.spaces.Box(-np.inf, np.inf, shape=(layout.STATE_DIM,), dtype=np.float64),
+            "environment_state": gym.spaces.Box(
+                -np.inf, np.inf, shape=(len(layout.OBJECT_NAMES),), dtype=np.float64
+            ),
         }
         if obs_type == "pixels_state":
             # Keyed by camera, so LeRobot names the image observation.images.<camera>.
@@ -163,7 +168,8 @@ class ChopsticksEnv(gym.Env):
         return layout.make_state(pose, self.object_pos)
 
     def _observation(self) -> dict[str, np.ndarray]:
-        obs = {"agent_pos": self.state}
+        state = self.state
+        obs = {"agent_pos": state, "environment_state": state[layout.OBJECT]}
         if self.obs_type == "pixels_state":
             obs["pixels"] = {self.camera: self.render()}
         return obs
