@@ -39,6 +39,7 @@ from lerobot_chopsticks.data.features import FPS, dataset_features
 from lerobot_chopsticks.data.raw import read_raw, write_raw
 from lerobot_chopsticks.data.synthetic import synthetic_trajectory
 from lerobot_chopsticks.data.writer import task_string
+from lerobot_chopsticks.layout import OBJECT
 
 PAPER_DEMOS = 500
 OBJECTS = ("cube", "ball20", "ball14")
@@ -142,7 +143,14 @@ def bench_convert(work: Path, files: int, length: int) -> dict:
         for state, action in zip(
             traj.states.astype(np.float32), traj.actions.astype(np.float32), strict=True
         ):
-            plain.add_frame({"observation.state": state, "action": action, "task": task})
+            plain.add_frame(
+                {
+                    "observation.state": state,
+                    "observation.environment_state": state[OBJECT],
+                    "action": action,
+                    "task": task,
+                }
+            )
         plain.save_episode()
     plain.finalize()
     plain_s = time.perf_counter() - start

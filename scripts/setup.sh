@@ -25,3 +25,20 @@ if [ ! -x .tools/bin/uv ]; then
   .tools/bin/pip install --quiet --disable-pip-version-check "uv==${UV_VERSION}"
 fi
 UV_PYTHON="$PY" .tools/bin/uv sync --locked --extra dev --quiet
+
+# torchcodec, LeRobot's default video decoder, needs FFmpeg's shared libraries (major 4 to 8);
+# without them every LeRobot process logs ~100 lines of load errors before falling back to PyAV.
+# Debian/Ubuntu's ffmpeg package brings them (5 on Debian 12, 6 on Ubuntu 24.04, 7 on Debian 13).
+if ! .venv/bin/python -c "import torchcodec" >/dev/null 2>&1; then
+  if command -v apt-get >/dev/null; then
+    SUDO=$([ "$(id -u)" -eq 0 ] || echo sudo)
+    echo "installing FFmpeg's shared libraries for torchcodec (apt-get install ffmpeg)" >&2
+    $SUDO apt-get update -qq
+    $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends ffmpeg >/dev/null
+  fi
+  if ! .venv/bin/python -c "import torchcodec" >/dev/null 2>&1; then
+    echo "error: torchcodec cannot load FFmpeg; install FFmpeg 4-8 with its shared libraries" >&2
+    echo "       (e.g. 'apt install ffmpeg', 'dnf install ffmpeg-free', 'brew install ffmpeg')." >&2
+    exit 1
+  fi
+fi

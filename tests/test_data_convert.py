@@ -17,7 +17,7 @@ from lerobot_chopsticks.data.features import FPS
 from lerobot_chopsticks.data.raw import write_raw
 from lerobot_chopsticks.data.synthetic import synthetic_trajectory
 from lerobot_chopsticks.data.writer import read_episode_infos, task_string, write_dataset
-from lerobot_chopsticks.layout import ACTION_NAMES, QUAT, STATE_NAMES
+from lerobot_chopsticks.layout import ACTION_NAMES, OBJECT, OBJECT_NAMES, QUAT, STATE_NAMES
 
 REPO = "tester/chopsticks_ball14"
 
@@ -67,6 +67,8 @@ def test_round_trip_metadata_and_dataloader(tmp_path):
     assert ds.meta.features["action"]["names"] == list(ACTION_NAMES)
     assert tuple(ds.meta.features["observation.state"]["shape"]) == (11,)
     assert tuple(ds.meta.features["action"]["shape"]) == (8,)
+    assert ds.meta.features["observation.environment_state"]["names"] == list(OBJECT_NAMES)
+    assert tuple(ds.meta.features["observation.environment_state"]["shape"]) == (3,)
     assert list(ds.meta.tasks.index) == [task_string("ball14")]
     assert ds.meta.total_episodes == 3 and ds.meta.total_frames == sum(len(t) for t in trajs)
     for episode, traj in enumerate(trajs):  # files are converted in sorted order
@@ -82,10 +84,14 @@ def test_round_trip_metadata_and_dataloader(tmp_path):
     stats = json.loads((root / "meta" / "stats.json").read_text())
     all_states = np.concatenate([t.states for t in trajs])
     np.testing.assert_allclose(stats["observation.state"]["mean"], all_states.mean(0), atol=1e-5)
+    np.testing.assert_allclose(
+        stats["observation.environment_state"]["mean"], all_states[:, OBJECT].mean(0), atol=1e-5
+    )
 
     batch = next(iter(torch.utils.data.DataLoader(ds, batch_size=8, shuffle=True)))
     assert batch["observation.state"].shape == (8, 11) and batch["observation.state"].dtype == torch.float32
     assert batch["action"].shape == (8, 8)
+    torch.testing.assert_close(batch["observation.environment_state"], batch["observation.state"][:, OBJECT])
     assert {"timestamp", "frame_index", "episode_index", "index", "task_index", "task"} <= set(batch)
     assert batch["task"][0] == task_string("ball14")
 
@@ -311,7 +317,14 @@ def test_writer_output_equals_lerobots_plain_recording_path(tmp_path):
         for state, action in zip(
             traj.states.astype(np.float32), traj.actions.astype(np.float32), strict=True
         ):
-            plain.add_frame({"observation.state": state, "action": action, "task": task_string("ball14")})
+            plain.add_frame(
+                {
+                    "observation.state": state,
+                    "observation.environment_state": state[OBJECT],
+                    "action": action,
+                    "task": task_string("ball14"),
+                }
+            )
         plain.save_episode()
     plain.finalize()
     for rel in ("data/chunk-000/file-000.parquet",):
@@ -322,23 +335,83 @@ def test_writer_output_equals_lerobots_plain_recording_path(tmp_path):
         )
 
 
-def test_append_to_a_dataset_recorded_without_our_metadata(tmp_path):
-    """A dataset written by plain LeRobot (as lerobot-record writes it) takes converted episodes."""
-    from lerobot_chopsticks.data.features import dataset_features
+def record_like_lerobot_record(root: Path, trajs) -> np.ndarray:
+    """A dataset as lerobot-record writes it for the robot: no environment_state, no metadata of ours."""
+    from lerobot.datasets import aggregate_pipeline_dataset_features, create_initial_features
+    from lerobot.processor import make_default_processors
+    from lerobot.utils.feature_utils import combine_feature_dicts
 
-    root = tmp_path / "recorded"
-    recorded = LeRobotDataset.create(
-        REPO, FPS, dataset_features(), root=root, robot_type="chopsticks", use_videos=False
+    from lerobot_chopsticks.data.features import action_hw_features, observation_hw_features
+
+    teleop_action, _, robot_observation = make_default_processors()
+    features = combine_feature_dicts(
+        aggregate_pipeline_dataset_features(
+            pipeline=teleop_action, initial_features=create_initial_features(action=action_hw_features())
+        ),
+        aggregate_pipeline_dataset_features(
+            pipeline=robot_observation,
+            initial_features=create_initial_features(observation=observation_hw_features()),
+        ),
     )
-    traj = synthetic_trajectory(7, length=15)
-    for state, action in zip(traj.states.astype(np.float32), traj.actions.astype(np.float32), strict=True):
-        recorded.add_frame({"observation.state": state, "action": action, "task": task_string("ball14")})
-    recorded.save_episode()
+    recorded = LeRobotDataset.create(
+        REPO, FPS, features, root=root, robot_type="chopsticks", use_videos=False
+    )
+    for traj in trajs:
+        for state, action in zip(
+            traj.states.astype(np.float32), traj.actions.astype(np.float32), strict=True
+        ):
+            recorded.add_frame({"observation.state": state, "action": action, "task": task_string("ball14")})
+        recorded.save_episode()
     recorded.finalize()
+    return np.concatenate([t.states for t in trajs]).astype(np.float32)
+
+
+def test_append_to_a_recorded_dataset_is_refused_until_upgraded(tmp_path, capsys):
+    """A dataset of lerobot-record (or of before environment_state) takes converted episodes once
+    ``lerobot-chopsticks upgrade`` has added the key; before, the refusal names that command."""
+    root = tmp_path / "recorded"
+    states = record_like_lerobot_record(root, [synthetic_trajectory(7, length=15)])
     make_raw(tmp_path / "raw", seeds=(0,), suffixes=(".csv",))
+    assert convert(tmp_path / "raw", root, "--append") == 1
+    assert f"lerobot-chopsticks upgrade {root.resolve()}" in capsys.readouterr().err
+
+    assert main(["upgrade", str(root)]) == 0
+    assert "added observation.environment_state" in capsys.readouterr().out
+    upgraded = LeRobotDataset(REPO, root=root)
+    env_states = np.stack(upgraded.hf_dataset["observation.environment_state"])
+    np.testing.assert_array_equal(env_states, states[:, OBJECT])
+    assert upgraded.meta.stats["observation.environment_state"]["max"].tolist() == (
+        states[:, OBJECT].max(0).tolist()
+    )
+    assert main(["upgrade", str(root)]) == 0
+    assert "already has" in capsys.readouterr().out
+
     assert convert(tmp_path / "raw", root, "--append") == 0
     assert [(i.trajectory_id, i.object) for i in read_episode_infos(root)] == [
         ("episode_0", ""),
         ("synthetic_0", "ball14"),
     ]
     assert LeRobotDataset(REPO, root=root).meta.episodes[1]["trajectory_id"] == "synthetic_0"
+
+
+def test_upgrade_gives_the_dataset_the_writer_writes(tmp_path):
+    """Upgrading a dataset written without environment_state gives the data and statistics (of
+    the dataset and of each episode) that writing it with the key gives."""
+    trajs = [synthetic_trajectory(s, length=25) for s in range(2)]
+    new, upgraded = tmp_path / "new", tmp_path / "upgraded"
+    write_dataset(trajs, new, REPO, "ball14")
+    record_like_lerobot_record(upgraded, trajs)
+    assert main(["upgrade", str(upgraded)]) == 0
+
+    def table(root, pattern):
+        (path,) = sorted(root.glob(pattern))
+        return pq.read_table(path)
+
+    data_new, data_upgraded = table(new, "data/*/*.parquet"), table(upgraded, "data/*/*.parquet")
+    assert data_upgraded.select(data_new.column_names).equals(data_new)
+    episodes_new, episodes_upgraded = table(new, "meta/episodes/*/*"), table(upgraded, "meta/episodes/*/*")
+    stats_columns = [c for c in episodes_new.column_names if c.startswith("stats/")]
+    assert episodes_upgraded.select(stats_columns).equals(episodes_new.select(stats_columns))
+    assert json.loads((upgraded / "meta/stats.json").read_text()) == json.loads(
+        (new / "meta/stats.json").read_text()
+    )

@@ -13,11 +13,11 @@ from lerobot_chopsticks.data.features import action_hw_features, dataset_feature
 from lerobot_chopsticks.data.raw import write_raw
 from lerobot_chopsticks.data.synthetic import synthetic_trajectory
 from lerobot_chopsticks.data.writer import task_string
-from lerobot_chopsticks.layout import STATE_NAMES, UNITS
+from lerobot_chopsticks.layout import OBJECT, OBJECT_NAMES, STATE_NAMES, UNITS
 
 
 @pytest.mark.parametrize("camera", [None, (48, 64, 3)])
-def test_features_are_the_ones_lerobot_record_builds_for_the_robot(camera):
+def test_features_are_lerobot_records_for_the_robot_plus_the_environment_state(camera):
     teleop_action, _, robot_observation = make_default_processors()
     recorded = combine_feature_dicts(
         aggregate_pipeline_dataset_features(
@@ -28,7 +28,11 @@ def test_features_are_the_ones_lerobot_record_builds_for_the_robot(camera):
             initial_features=create_initial_features(observation=observation_hw_features(camera)),
         ),
     )
-    assert dataset_features(camera) == recorded
+    features = dataset_features(camera)
+    env_state = features.pop("observation.environment_state")
+    assert features == recorded
+    assert env_state == {"dtype": "float32", "shape": (3,), "names": list(OBJECT_NAMES)}
+    assert recorded["observation.state"]["names"][OBJECT] == list(OBJECT_NAMES)
 
 
 class FakeHfApi:
@@ -67,5 +71,6 @@ def test_push_to_hub_uploads_through_lerobot_with_a_card(tmp_path, monkeypatch):
     text = str(card)
     assert task_string("ball14") in text and "@inproceedings{ke2021grasping" in text
     assert all(name in text for name in STATE_NAMES) and UNITS[STATE_NAMES[0]] in text
+    assert "`observation.environment_state`" in text
     assert "6-DOF arm with a pair of chopsticks" in text and "model_error_seed" in text
     assert "license: apache-2.0" in text and "chopsticks" in card.data.tags

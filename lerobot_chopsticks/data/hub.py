@@ -53,6 +53,8 @@ both in the robot base frame. Positions are the bottom (fixed) chopstick's tip a
 centre; the quaternion (w, x, y, z, unit norm, w >= 0) is the orientation of the chopsticks frame
 (x along the bottom stick towards its tip, z normal to the plane in which the sticks open); the
 opening is the hinge angle between the sticks (0 = tips together).
+`observation.environment_state` (float32, 3) repeats the object position, indices 8-10 of the
+state (the key LeRobot's ACT and Diffusion Policy read beside images).
 
 {_layout_table()}
 

@@ -74,7 +74,9 @@ def add_environment_state(root: Path) -> bool:
         return False
     names = source.meta.features.get(OBS_STATE, {}).get("names")
     if list(names or []) != list(STATE_NAMES):
-        raise ValueError(f"{root}: {OBS_STATE} is named {names}, not the chopsticks state {list(STATE_NAMES)}")
+        raise ValueError(
+            f"{root}: {OBS_STATE} is named {names}, not the chopsticks state {list(STATE_NAMES)}"
+        )
     # The order in which add_features reads the data files.
     files = sorted((root / "data").glob("*/*.parquet"))
     states = np.concatenate([np.stack(pd.read_parquet(f, columns=[OBS_STATE])[OBS_STATE]) for f in files])
