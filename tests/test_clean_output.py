@@ -25,20 +25,22 @@ def run(args: list[str], cwd: Path) -> str:
     return output
 
 
+COLLECT = ["collect", "--task", "cube", "--episodes", "1", "--workers", "1", "--root", "ds", "--no-progress"]
+EVAL = [
+    "--env.type=chopsticks",
+    "--env.episode_length=30",
+    "--policy.type=chopsticks_expert",
+    "--eval.n_episodes=1",
+    "--eval.batch_size=1",
+    "--output_dir=eval",
+]
+
+
 @pytest.mark.parametrize(
     "args",
     [
-        pytest.param(
-            ["-m", "lerobot_chopsticks.cli", "collect", "--task", "cube", "--episodes", "1", "--workers", "1"]
-            + ["--root", "ds", "--repo-id", "local/cube", "--no-progress"],
-            id="collect",
-        ),
-        pytest.param(
-            ["-m", "lerobot.scripts.lerobot_eval", "--env.type=chopsticks", "--env.episode_length=30"]
-            + ["--policy.type=chopsticks_expert", "--eval.n_episodes=1", "--eval.batch_size=1"]
-            + ["--output_dir=eval"],
-            id="lerobot-eval",
-        ),
+        pytest.param(["-m", "lerobot_chopsticks.cli", *COLLECT, "--repo-id", "local/cube"], id="collect"),
+        pytest.param(["-m", "lerobot.scripts.lerobot_eval", *EVAL], id="lerobot-eval"),
     ],
 )
 def test_no_traceback_in_the_output(args, tmp_path):
