@@ -10,10 +10,11 @@ import torch
 from lerobot.datasets import LeRobotDataset
 from lerobot.policies import make_policy, make_policy_config, make_pre_post_processors
 from lerobot.scripts import lerobot_record, lerobot_replay, lerobot_rollout, lerobot_teleoperate
-from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
+from lerobot_chopsticks.cli import main as cli_main
 from lerobot_chopsticks.data.features import FPS, ROBOT_TYPE, dataset_features
-from lerobot_chopsticks.layout import ACTION_NAMES, POSE, STATE_NAMES
+from lerobot_chopsticks.layout import ACTION_NAMES, OBJECT, POSE, STATE_NAMES
 from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import ChopsticksRobotConfig
 from lerobot_chopsticks.teleoperators.pose_stream.protocol import encode_message
@@ -86,29 +87,31 @@ def recorded(tmp_path, monkeypatch) -> LeRobotDataset:
     return LeRobotDataset(REPO_ID, root=root)
 
 
-def test_record_writes_the_collectors_features(recorded):
-    expected = dataset_features()
-    written = {key: recorded.meta.features[key] for key in expected}
-    for key, feature in expected.items():
-        assert written[key]["dtype"] == feature["dtype"]
-        assert tuple(written[key]["shape"]) == tuple(feature["shape"])
-        assert list(written[key]["names"]) == list(feature["names"])
-    assert (
-        not set(recorded.meta.features)
-        - set(expected)
-        - {
-            "timestamp",
-            "frame_index",
-            "episode_index",
-            "index",
-            "task_index",
-        }
-    )
+def comparable(features: dict) -> dict:
+    defaults = {"timestamp", "frame_index", "episode_index", "index", "task_index"}
+    return {
+        key: (ft["dtype"], tuple(ft["shape"]), list(ft["names"]))
+        for key, ft in features.items()
+        if key not in defaults
+    }
+
+
+def test_record_writes_the_collectors_features_once_upgraded(recorded, capsys):
+    """lerobot-record writes every feature of the collector but observation.environment_state
+    (it folds all floats into observation.state); ``lerobot-chopsticks upgrade`` adds that."""
+    expected = comparable(dataset_features())
+    env_state = expected.pop(OBS_ENV_STATE)
+    assert comparable(recorded.meta.features) == expected
     assert recorded.meta.fps == FPS and recorded.meta.robot_type == ROBOT_TYPE
     assert recorded.num_episodes == 1 and recorded.num_frames >= 5
     # The robot followed the stream: the tips moved forward.
     states = np.stack([np.asarray(s) for s in recorded.hf_dataset[OBS_STATE]])
     assert states[-1, 0] > states[0, 0] + 1e-3
+
+    assert cli_main(["upgrade", str(recorded.root)]) == 0
+    upgraded = LeRobotDataset(REPO_ID, root=recorded.root)
+    assert comparable(upgraded.meta.features) == {**expected, OBS_ENV_STATE: env_state}
+    np.testing.assert_array_equal(np.stack(upgraded.hf_dataset[OBS_ENV_STATE]), states[:, OBJECT])
 
 
 def test_replay_reproduces_the_recorded_states(recorded, tmp_path, monkeypatch):

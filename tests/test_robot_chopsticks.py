@@ -7,7 +7,12 @@ import pytest
 from lerobot.robots import make_robot_from_config
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
-from lerobot_chopsticks.data.features import CAMERA, action_hw_features, observation_hw_features
+from lerobot_chopsticks.data.features import (
+    CAMERA,
+    action_hw_features,
+    dataset_features,
+    observation_hw_features,
+)
 from lerobot_chopsticks.layout import ACTION_NAMES, OBJECT, OPENING, POSE, STATE_NAMES
 from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET, ChopsticksRobotConfig
@@ -37,6 +42,16 @@ def test_features_are_the_datasets_hardware_features(tmp_path):
     assert robot.action_features == action_hw_features()
     assert list(robot.action_features) == list(ACTION_NAMES)
     assert robot.cameras == {}
+
+
+def test_one_observation_fills_the_state_and_the_environment_state_of_a_dataset_frame(tmp_path):
+    """LeRobot's build_dataset_frame (lerobot-record's) takes both from the robot's observation."""
+    from lerobot.utils.feature_utils import build_dataset_frame
+
+    with make_robot(tmp_path) as robot:
+        frame = build_dataset_frame(dataset_features(), robot.get_observation(), "observation")
+    np.testing.assert_array_equal(frame["observation.environment_state"], frame["observation.state"][OBJECT])
+    assert frame["observation.state"].shape == (11,)
 
 
 def test_lerobot_connection_errors(tmp_path):
