@@ -26,6 +26,7 @@ import lerobot_chopsticks  # noqa: F401  (registers the policy types)
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.json"))
 TABLE_I = {"bc_robotc", "bc_objc", "bc_objc_noise", "knn_robotc", "knn_objc", "ensemble"}
+LEROBOT_POLICIES = {"act", "diffusion"}  # LeRobot's own, on observation.state + environment_state
 TRAINED = ("bc_objc_noise", "knn_objc", "ensemble")  # one of each policy type
 BATCH = 64
 
@@ -57,7 +58,7 @@ def dataset_args(dataset) -> list[str]:
 
 
 def test_there_is_one_config_per_table_i_agent_and_it_needs_only_the_dataset(dataset):
-    assert {path.stem for path in CONFIGS} == TABLE_I
+    assert {path.stem for path in CONFIGS} == TABLE_I | LEROBOT_POLICIES
     for path in CONFIGS:
         cfg = TrainPipelineConfig.from_pretrained(path, cli_args=dataset_args(dataset))
         cfg.validate()
@@ -128,3 +129,44 @@ def test_lerobot_eval_runs_the_checkpoints_in_the_chopsticks_env(checkpoints, tm
         assert info["overall"]["n_episodes"] == 2, name
     # the ensemble's report of the first rollout, logged when the second one resets it
     assert "bc_knn_ensemble episode (env 0): k-NN on" in log
+
+
+def test_lerobot_policies_train_on_a_written_dataset_and_evaluate_in_the_env(tmp_path):
+    """ACT and Diffusion Policy from configs/ on a dataset as collect/convert write it: its
+    environment_state is the input they need beside the state, and the env provides it."""
+    from lerobot_chopsticks.data.synthetic import synthetic_trajectory
+    from lerobot_chopsticks.data.writer import write_dataset
+
+    root = tmp_path / "ds"
+    write_dataset([synthetic_trajectory(s, length=40) for s in range(3)], root, "test/ball14", "ball14")
+    args = ["--dataset.repo_id=test/ball14", f"--dataset.root={root}", "--steps=2", "--batch_size=4"]
+    runs = [
+        (
+            "lerobot-train",
+            [f"--config_path={ROOT / 'configs' / f'{name}.json'}", *args, f"--output_dir={tmp_path / name}"],
+        )
+        for name in sorted(LEROBOT_POLICIES)
+    ]
+    runs += [
+        (
+            "lerobot-eval",
+            [
+                f"--policy.path={tmp_path / name / 'checkpoints' / 'last' / 'pretrained_model'}",
+                "--env.type=chopsticks",
+                "--env.task=ball14",
+                "--env.episode_length=10",
+                "--eval.n_episodes=1",
+                "--eval.batch_size=1",
+                f"--output_dir={tmp_path / f'eval_{name}'}",
+            ],
+        )
+        for name in sorted(LEROBOT_POLICIES)
+    ]
+    run_clis(runs)
+    for name in LEROBOT_POLICIES:
+        config = json.loads((tmp_path / name / "checkpoints/last/pretrained_model/config.json").read_text())
+        assert set(config["input_features"]) == {"observation.state", "observation.environment_state"}, name
+        assert (
+            json.loads((tmp_path / f"eval_{name}" / "eval_info.json").read_text())["overall"]["n_episodes"]
+            == 1
+        )
