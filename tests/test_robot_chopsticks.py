@@ -146,3 +146,12 @@ def test_camera_observation(tmp_path):
         assert robot.observation_features == observation_hw_features((24, 32, 3))
         image = robot.get_observation()[CAMERA]
         assert image.shape == (24, 32, 3) and image.dtype == np.uint8 and image.std() > 0
+
+
+def test_viewer_without_a_display_is_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    robot = make_robot(tmp_path, viewer=True)
+    with pytest.raises(RuntimeError, match=re.escape("--robot.viewer=true needs a display")):
+        robot.connect()
+    assert not robot.is_connected

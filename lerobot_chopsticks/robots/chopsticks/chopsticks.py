@@ -12,6 +12,7 @@ the next seed. A reset action moves nothing else; see docs/ROBOT.md.
 from __future__ import annotations
 
 import logging
+import os
 from functools import cached_property
 
 import numpy as np
@@ -37,6 +38,7 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
         self.config = config
         self.steps_per_action = FPS // config.fps
         self.env = None  # ChopsticksEnv while connected
+        self._viewer = None  # mujoco.viewer.Handle with --robot.viewer=true
         self.scene_seed: int | None = None
         self._state: np.ndarray | None = None
         # lerobot-record sizes its image writers by len(robot.cameras).
@@ -61,6 +63,11 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
         from lerobot_chopsticks.sim.env import ChopsticksEnv  # MuJoCo only once connecting
 
         c = self.config
+        if c.viewer and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise RuntimeError(
+                f"{self}: --robot.viewer=true needs a display (DISPLAY or WAYLAND_DISPLAY is unset); "
+                "run without it, or under a display server (e.g. xvfb-run)"
+            )
         self.env = ChopsticksEnv(
             task=c.task,
             placement=c.placement,
@@ -75,7 +82,15 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
         seed = c.seed if c.seed is not None else int(np.random.default_rng().integers(2**31))
         options = {"object_xy": c.object_xy} if c.object_xy is not None else None
         self._reset_scene(seed, options)
+        if c.viewer:
+            self._open_viewer()
         logger.info(f"{self} connected (sim backend, {c.task}, {c.fps} Hz).")
+
+    def _open_viewer(self) -> None:
+        """MuJoCo's passive viewer: it shows the simulation's state; the loop keeps stepping it."""
+        import mujoco.viewer
+
+        self._viewer = mujoco.viewer.launch_passive(self.env.model, self.env.data)
 
     def _reset_scene(self, seed: int, options: dict | None = None) -> None:
         obs, info = self.env.reset(seed=seed, options=options)
@@ -108,6 +123,8 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
                     f"last target {dict(zip(ACTION_NAMES, target.tolist(), strict=True))}"
                 )
         self._state = obs["agent_pos"]
+        if self._viewer is not None:
+            self._viewer.sync()
         return dict(zip(ACTION_NAMES, target.tolist(), strict=True))
 
     def _target_from(self, action: RobotAction) -> np.ndarray:
@@ -125,6 +142,9 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
 
     @check_if_not_connected
     def disconnect(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
         self.env.close()
         self.env = None
         logger.info(f"{self} disconnected.")

@@ -39,6 +39,8 @@ class ChopsticksRobotConfig(RobotConfig):
     camera: str | None = None
     camera_width: int = 320
     camera_height: int = 240
+    # Open MuJoCo's interactive viewer on the simulation, updated every control step (needs a display).
+    viewer: bool = False
 
     def __post_init__(self):
         super().__post_init__()
