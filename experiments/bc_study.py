@@ -146,9 +146,7 @@ def rollout(env, policy, task: str, seed: int, beta: float = 0.0, rng=None) -> E
     return Episode(seed, bool(info["is_success"]), n, np.array(states), np.array(labels), phases)
 
 
-def evaluate(
-    policy, task: str, episodes: int, start_seed: int = VALIDATION_START_SEED, **env_kw
-) -> list[Episode]:
+def evaluate(policy, task: str, episodes: int, start_seed: int = VALIDATION_START_SEED, **env_kw) -> list[Episode]:
     from lerobot_chopsticks.sim.env import ChopsticksEnv
 
     env = ChopsticksEnv(task, placement="random", **env_kw)
@@ -169,11 +167,7 @@ def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 def summarise(episodes: list[Episode]) -> dict:
     k = sum(e.success for e in episodes)
-    return {
-        "success": f"{k}/{len(episodes)}",
-        "rate": 100.0 * k / len(episodes),
-        "ci95": wilson(k, len(episodes)),
-    }
+    return {"success": f"{k}/{len(episodes)}", "rate": 100.0 * k / len(episodes), "ci95": wilson(k, len(episodes))}
 
 
 # ----------------------------------------------------------------------------- open loop
@@ -253,21 +247,11 @@ def main() -> None:
 
     if args.mode == "open-loop":
         held = demos.episode >= int(0.9 * n_eps)
-        net = train(
-            demos.states[~held], demos.actions[~held], settings, args.frame, args.steps, seed=args.seed
-        )
-        phases = phase_of_demos(
-            Demos(demos.states[held], demos.actions[held], demos.episode[held]), args.task
-        )
-        result["held_out"] = open_loop_errors(
-            Learner(net, args.frame), demos.states[held], demos.actions[held], phases
-        )
-        phases_train = phase_of_demos(
-            Demos(demos.states[~held], demos.actions[~held], demos.episode[~held]), args.task
-        )
-        result["train"] = open_loop_errors(
-            Learner(net, args.frame), demos.states[~held], demos.actions[~held], phases_train
-        )
+        net = train(demos.states[~held], demos.actions[~held], settings, args.frame, args.steps, seed=args.seed)
+        phases = phase_of_demos(Demos(demos.states[held], demos.actions[held], demos.episode[held]), args.task)
+        result["held_out"] = open_loop_errors(Learner(net, args.frame), demos.states[held], demos.actions[held], phases)
+        phases_train = phase_of_demos(Demos(demos.states[~held], demos.actions[~held], demos.episode[~held]), args.task)
+        result["train"] = open_loop_errors(Learner(net, args.frame), demos.states[~held], demos.actions[~held], phases_train)
     elif args.mode == "rollouts":
         net = train(demos.states, demos.actions, settings, args.frame, args.steps, seed=args.seed)
         eps = evaluate(Learner(net, args.frame), args.task, args.episodes, **env_kw)
@@ -283,9 +267,7 @@ def main() -> None:
             net = train(states, labels, settings, args.frame, args.steps, seed=args.seed)
             learner = Learner(net, args.frame)
             val = summarise(evaluate(learner, args.task, args.episodes, **env_kw))
-            rounds.append(
-                {"round": r, "labels": len(states), "validation": val, "elapsed_s": round(time.time() - t0)}
-            )
+            rounds.append({"round": r, "labels": len(states), "validation": val, "elapsed_s": round(time.time() - t0)})
             print(json.dumps(rounds[-1]), flush=True)
             if r == args.rounds:
                 break
