@@ -1,6 +1,7 @@
 """The pose-stream protocol and teleoperator: valid messages are followed, malformed ones rejected."""
 
 import json
+import logging
 import socket
 import time
 
@@ -13,9 +14,15 @@ from lerobot_chopsticks.layout import ACTION_NAMES
 from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET, ChopsticksRobotConfig
 from lerobot_chopsticks.teleoperators.pose_stream.config_pose_stream import PoseStreamTeleopConfig
-from lerobot_chopsticks.teleoperators.pose_stream.pose_stream import PoseStreamTeleop
+from lerobot_chopsticks.teleoperators.pose_stream.pose_stream import (
+    LOGGED_REJECTIONS,
+    MAX_MESSAGES,
+    SEQ_RESTART_GAP,
+    PoseStreamTeleop,
+)
 from lerobot_chopsticks.teleoperators.pose_stream.protocol import (
     MAX_MESSAGE_BYTES,
+    MAX_SEQ,
     StreamMessageError,
     encode_message,
     parse_message,
@@ -23,6 +30,9 @@ from lerobot_chopsticks.teleoperators.pose_stream.protocol import (
 
 POSE = np.array([0.45, 0.02, 0.10, 1.0, 0.0, 0.0, 0.0, 0.1])
 OTHER = np.array([0.46, -0.01, 0.11, 0.0, 0.0, 1.0, 0.0, 0.2])
+# Messages under MAX_MESSAGE_BYTES that used to raise OverflowError and RecursionError.
+HUGE_INT = b'{"pose": [1' + b"0" * 400 + b", 0, 0.1, 1, 0, 0, 0, 0.1]}"
+DEEP = b"[" * 4000
 
 
 def test_parse_normalises_and_canonicalises_the_quaternion():
@@ -60,9 +70,13 @@ def test_encode_parse_round_trip():
         (b'{"seq": 1}', "exactly one of"),
         (b'{"pose": [0.4, 0, 0.1, 1, 0, 0, 0, 0.1], "reset": true}', "exactly one of"),
         (b'{"reset": false}', "'reset' must be true"),
-        (b'{"seq": -1, "reset": true}', "'seq' must be a non-negative integer"),
-        (b'{"seq": 1.5, "reset": true}', "'seq' must be a non-negative integer"),
-        (b'{"seq": true, "reset": true}', "'seq' must be a non-negative integer"),
+        (b'{"seq": -1, "reset": true}', "'seq' must be an integer from 0 to"),
+        (b'{"seq": 1.5, "reset": true}', "'seq' must be an integer from 0 to"),
+        (b'{"seq": true, "reset": true}', "'seq' must be an integer from 0 to"),
+        (f'{{"seq": {MAX_SEQ + 1}, "reset": true}}'.encode(), "'seq' must be an integer from 0 to"),
+        (b'{"seq": 1' + b"0" * 400 + b', "reset": true}', r"'seq' must be .*\(401 characters\)"),
+        (HUGE_INT, r"'pose'\[0\] is out of range: 1000.*\(401 characters\)"),
+        (DEEP, "cannot be decoded.*RecursionError"),
         (b" " * (MAX_MESSAGE_BYTES + 1), "more than"),
     ],
 )
@@ -190,3 +204,65 @@ def test_a_malformed_message_does_not_move_the_robot(tmp_path):
     bad = [b'{"pose": [0.4, 0, 0.1, 1, 0, 0, 0, -Infinity]}', b'{"pose": [9, 9, 9]}']
     assert final_state([good, *bad]) == final_state([good, good, good])
     assert final_state([good, *bad]) != final_state([good, encode_message(OTHER), encode_message(OTHER)])
+
+
+def test_messages_that_used_to_crash_are_rejected_and_the_next_pose_followed(tmp_path):
+    assert len(HUGE_INT) < MAX_MESSAGE_BYTES and len(DEEP) < MAX_MESSAGE_BYTES
+    teleop = _file_teleop(tmp_path, [encode_message(POSE), HUGE_INT, DEEP, encode_message(OTHER)])
+    teleop.connect()
+    actions = [_pose(teleop.get_action()) for _ in range(4)]
+    np.testing.assert_array_equal(actions[1], POSE)
+    np.testing.assert_array_equal(actions[2], POSE)
+    np.testing.assert_array_equal(actions[3], OTHER)
+    assert teleop.rejected == 2 and "line 3" in teleop.last_error
+    teleop.disconnect()
+
+
+def test_seq_out_of_range_is_rejected_and_a_restarted_sender_is_followed(tmp_path):
+    last = SEQ_RESTART_GAP + 6
+    teleop = _file_teleop(
+        tmp_path,
+        [
+            encode_message(POSE, seq=last - 1),
+            b'{"seq": 1' + b"0" * 400 + b', "pose": [0.46, -0.01, 0.11, 0, 0, 1, 0, 0.2]}',
+            encode_message(OTHER, seq=last),
+            encode_message(POSE, seq=last - SEQ_RESTART_GAP),  # not far enough below: stale
+            encode_message(POSE, seq=0),  # far below: the sender restarted
+            encode_message(OTHER, seq=1),
+            encode_message(POSE, seq=MAX_SEQ),
+            encode_message(OTHER, seq=3),  # far below a bogus maximal seq: a new stream
+        ],
+    )
+    teleop.connect()
+    actions = [_pose(teleop.get_action()) for _ in range(8)]
+    for action, expected in zip(actions, [POSE, POSE, OTHER, OTHER, POSE, OTHER, POSE, OTHER], strict=True):
+        np.testing.assert_array_equal(action, expected)
+    assert teleop.rejected == 2
+    teleop.disconnect()
+
+
+def test_a_udp_flood_is_bounded_and_the_next_valid_pose_followed_at_once(tmp_path, caplog):
+    teleop = PoseStreamTeleop(
+        PoseStreamTeleopConfig(port=0, calibration_dir=tmp_path, first_pose_timeout_s=2)
+    )
+    teleop.connect()
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    flood = [b"{not json"] * 150 + [HUGE_INT, DEEP]  # a default receive buffer holds ~250 small datagrams
+    try:
+        sender.sendto(encode_message(POSE, seq=1), teleop.source.address)
+        time.sleep(0.05)
+        np.testing.assert_array_equal(_pose(teleop.get_action()), POSE)
+        for raw in flood:
+            sender.sendto(raw, teleop.source.address)
+        sender.sendto(encode_message(OTHER, seq=2), teleop.source.address)
+        time.sleep(0.2)  # loopback delivery
+        with caplog.at_level(logging.ERROR):
+            np.testing.assert_array_equal(_pose(teleop.get_action()), OTHER)
+        assert teleop.rejected == MAX_MESSAGES - 1 and teleop.dropped == len(flood) + 1 - MAX_MESSAGES
+        assert len(caplog.records) == LOGGED_REJECTIONS + 1  # then one summary
+        assert (
+            f"{MAX_MESSAGES - 1 - LOGGED_REJECTIONS} more message(s) rejected" in caplog.records[-1].message
+        )
+    finally:
+        sender.close()
+        teleop.disconnect()
