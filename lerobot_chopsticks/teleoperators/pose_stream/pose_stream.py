@@ -36,7 +36,7 @@ from .protocol import MAX_MESSAGE_BYTES, StreamMessageError, parse_message
 logger = logging.getLogger(__name__)
 
 POLL_INTERVAL_S = 0.001
-MAX_MESSAGES = 32  # datagrams decoded per get_action(), the newest; older ones are dropped unread
+MAX_MESSAGES = 16  # datagrams decoded per get_action(), the newest; older ones are dropped unread
 MAX_DRAIN = 1024  # datagrams taken from the socket per get_action(), however fast a sender floods it
 SEQ_RESTART_GAP = 100  # a seq this far below the last accepted one is a restarted sender (1 s at 100 Hz)
 LOGGED_REJECTIONS = 10  # rejections logged one by one; after them, one summary per REPORT_INTERVAL_S
