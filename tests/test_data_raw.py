@@ -5,9 +5,11 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
-from lerobot_chopsticks.data.raw import read_raw, write_raw
+from lerobot_chopsticks.data.raw import read_raw, trajectory_columns, write_raw
 from lerobot_chopsticks.data.synthetic import synthetic_trajectory
 from lerobot_chopsticks.data.trajectory import (
     ACTION_COLUMNS,
@@ -215,3 +217,34 @@ def test_unknown_suffix(tmp_path):
     path = tmp_path / "t.h5"
     path.write_bytes(b"")
     assert "unknown file type" in str(_error(read_raw, path))
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".csv", ".parquet"])
+def test_an_integral_float_seed_is_read_a_non_integral_one_refused(tmp_path, suffix):
+    traj = synthetic_trajectory(0, length=5)
+    path = tmp_path / f"t{suffix}"
+    for seed in (3.0, 3.7):
+        write_raw(traj, path, FPS)
+        if suffix == ".csv":
+            path.write_text(path.read_text().replace(",unknown,0,", f",unknown,{seed},"))
+        else:
+            columns = {**trajectory_columns(traj, FPS), "seed": np.full(5, seed)}
+            if suffix == ".npz":
+                np.savez(path, **columns)
+            else:
+                pq.write_table(pa.table(columns), path)
+        if seed == 3.0:
+            assert read_raw(path).info.seed == 3
+        else:
+            err = _error(read_raw, path)
+            assert (err.source, err.field) == (str(path), "seed") and "3.7" in str(err)
+
+
+def test_csv_with_a_byte_order_mark_and_a_trailing_blank_line(tmp_path):
+    traj = synthetic_trajectory(0, length=5)
+    path = tmp_path / "t.csv"
+    write_raw(traj, path, FPS)
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes() + b"\r\n")
+    back = read_raw(path)
+    np.testing.assert_array_equal(back.states, traj.states)
+    assert back.info == replace(traj.info, source=str(path))

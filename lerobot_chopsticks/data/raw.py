@@ -36,14 +36,26 @@ def _parse_bool(text: str) -> bool:
     raise ValueError(f"not a boolean: {text!r}")
 
 
+def _parse_int(value: object) -> int:
+    """An integer, also written as an integral float (3.0); 3.7 is refused, not truncated to 3."""
+    if isinstance(value, str):
+        try:
+            return int(value)
+        except ValueError:
+            value = float(value)
+    if isinstance(value, float) and not value.is_integer():
+        raise ValueError(f"not an integer: {value!r}")
+    return int(value)
+
+
 # Optional per-file metadata columns and how to parse one of their values.
 META_PARSERS: dict[str, Callable[[str], object]] = {
     "trajectory_id": str,
     "object": str,
     "placement": str,
-    "seed": int,
+    "seed": _parse_int,
     "success": _parse_bool,
-    "model_error_seed": int,
+    "model_error_seed": _parse_int,
 }
 
 
@@ -123,11 +135,14 @@ def _read_npz(path: Path, source: str, default_id: str) -> Trajectory:
 
 
 def _read_csv(path: Path, source: str, default_id: str) -> Trajectory:
+    # utf-8-sig: spreadsheet programs start UTF-8 files with a byte-order mark.
     try:
-        with path.open(newline="", encoding="utf-8") as f:
+        with path.open(newline="", encoding="utf-8-sig") as f:
             rows = list(csv.reader(f))
     except (OSError, UnicodeDecodeError, csv.Error) as err:
         raise RawDataError(source, f"unreadable .csv ({err})") from None
+    while rows and not rows[-1]:  # blank lines at the end of the file
+        rows.pop()
     if not rows:
         raise RawDataError(source, "empty file (no header row)")
     header, body = [name.strip() for name in rows[0]], rows[1:]
