@@ -37,7 +37,11 @@ def main(argv: list[str] | None = None) -> int:
             module.add_arguments(cmd)
             cmd.set_defaults(_run=module.run)
     args = parser.parse_args(argv)
-    return int(args._run(args) or 0)
+    try:
+        return int(args._run(args) or 0)
+    except KeyboardInterrupt:  # a command that writes says what it kept; this is for the others
+        print(f"lerobot-chopsticks {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

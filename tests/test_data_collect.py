@@ -7,7 +7,8 @@ import pytest
 from lerobot.datasets import LeRobotDataset
 
 from lerobot_chopsticks.cli import main
-from lerobot_chopsticks.data.writer import read_episode_infos, task_string
+from lerobot_chopsticks.data.synthetic import synthetic_trajectory
+from lerobot_chopsticks.data.writer import partial_path, read_episode_infos, task_string, write_dataset
 
 REPO = "tester/chopsticks_collect"
 
@@ -73,3 +74,25 @@ def test_video_adds_the_camera_stream_through_lerobots_encoder(tmp_path, monkeyp
     assert len(list((root / "videos").rglob("*.mp4"))) == 1
     frame = ds[5]["observation.images.front"]
     assert frame.shape == (3, 48, 64) and 0.0 < float(frame.mean()) < 1.0
+
+
+def files(root) -> dict:
+    return {p.relative_to(root): p.read_bytes() for p in root.rglob("*") if p.is_file()}
+
+
+def test_a_failed_overwrite_keeps_the_old_dataset_byte_identical(tmp_path, capsys):
+    root = tmp_path / "ds"
+    write_dataset([synthetic_trajectory(seed, length=20) for seed in range(3)], root, REPO, "ball14")
+    before = files(root)
+    # One attempt cannot give 2 episodes: the run fails, the old dataset stays, the new one goes beside.
+    assert collect(root, "--overwrite", "--episodes", "2", "--max-attempts", "1", "--workers", "1") == 1
+    assert files(root) == before
+    err = capsys.readouterr().err
+    assert f"{root} was left as it was" in err and str(partial_path(root)) in err
+    assert [i.seed for i in read_episode_infos(partial_path(root))] == [0]
+    assert not [p for p in tmp_path.iterdir() if ".staging-" in p.name]
+
+
+def test_max_attempts_must_be_positive(tmp_path, capsys):
+    assert collect(tmp_path / "ds", "--episodes", "1", "--max-attempts", "0") == 2
+    assert "--max-attempts must be at least 1" in capsys.readouterr().err

@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import json
+import logging
+import os
+import socket
+import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -13,10 +18,11 @@ import torch
 from lerobot.datasets import LeRobotDataset
 
 from lerobot_chopsticks.cli import main
+from lerobot_chopsticks.data import writer
 from lerobot_chopsticks.data.features import FPS
 from lerobot_chopsticks.data.raw import write_raw
 from lerobot_chopsticks.data.synthetic import synthetic_trajectory
-from lerobot_chopsticks.data.writer import read_episode_infos, task_string, write_dataset
+from lerobot_chopsticks.data.writer import STAGING_MARKER, read_episode_infos, task_string, write_dataset
 from lerobot_chopsticks.layout import ACTION_NAMES, QUAT, STATE_NAMES
 
 REPO = "tester/chopsticks_ball14"
@@ -342,3 +348,72 @@ def test_append_to_a_dataset_recorded_without_our_metadata(tmp_path):
         ("synthetic_0", "ball14"),
     ]
     assert LeRobotDataset(REPO, root=root).meta.episodes[1]["trajectory_id"] == "synthetic_0"
+
+
+def _staging(root: Path, suffix: str, pid: int | None) -> Path:
+    """A staging directory as write_dataset makes it, of process ``pid`` (no marker if None)."""
+    path = root.parent / f".{root.name}.staging-{suffix}"
+    (path / "dataset").mkdir(parents=True)
+    if pid is not None:
+        (path / STAGING_MARKER).write_text(json.dumps({"host": socket.gethostname(), "pid": pid}))
+    return path
+
+
+def test_stale_staging_of_a_killed_run_is_removed_others_are_reported(tmp_path, caplog):
+    make_raw(tmp_path / "raw", seeds=(0,), suffixes=(".npz",))
+    root = tmp_path / "ds"
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True)
+    stale = _staging(root, "killed", int(dead.stdout))
+    live = _staging(root, "running", os.getpid())
+    foreign = _staging(root, "foreign", None)
+    with caplog.at_level(logging.WARNING):
+        assert convert(tmp_path / "raw", root) == 0
+    assert not stale.exists() and live.exists() and foreign.exists()
+    assert f"removed {stale}" in caplog.text
+    assert f"{live}: staging directory of a running process" in caplog.text
+    assert f"{foreign}: not a staging directory of this project" in caplog.text
+
+
+def test_a_run_killed_during_the_swap_gets_the_previous_dataset_back(tmp_path):
+    make_raw(tmp_path / "a", seeds=(0,), suffixes=(".npz",))
+    make_raw(tmp_path / "b", seeds=(1,), suffixes=(".npz",))
+    root = tmp_path / "ds"
+    assert convert(tmp_path / "a", root) == 0
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True)
+    root.rename(_staging(root, "killed", int(dead.stdout)) / "previous")  # killed between the renames
+    assert convert(tmp_path / "b", root, "--append") == 0
+    assert [i.seed for i in read_episode_infos(root)] == [0, 1]
+    assert not [p for p in tmp_path.iterdir() if ".staging-" in p.name]
+
+
+def test_a_root_that_is_a_file_is_one_line_naming_it(tmp_path, capsys):
+    make_raw(tmp_path / "raw", seeds=(0,), suffixes=(".npz",))
+    root = tmp_path / "ds"
+    root.write_text("not a dataset")
+    assert convert(tmp_path / "raw", root) == 1
+    assert capsys.readouterr().err.splitlines() == [f"{root} is a file, not a dataset directory"]
+
+
+def test_ctrl_c_while_writing_keeps_the_old_dataset_and_says_so(tmp_path, capsys, monkeypatch):
+    make_raw(tmp_path / "a", seeds=(0,), suffixes=(".npz",))
+    make_raw(tmp_path / "b", seeds=(1, 2), suffixes=(".npz", ".npz"))
+    root = tmp_path / "ds"
+    assert convert(tmp_path / "a", root) == 0
+    before = sorted(p.read_bytes() for p in root.rglob("*") if p.is_file())
+    save = writer._save_episode
+    calls = []
+
+    def interrupted_on_the_second_episode(*args):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        save(*args)
+
+    monkeypatch.setattr(writer, "_save_episode", interrupted_on_the_second_episode)
+    capsys.readouterr()
+    assert convert(tmp_path / "b", root, "--overwrite") == 130
+    assert capsys.readouterr().err.splitlines() == [
+        f"interrupted: {root} is as it was before this run; the unfinished new dataset was removed"
+    ]
+    assert sorted(p.read_bytes() for p in root.rglob("*") if p.is_file()) == before
+    assert not [p for p in tmp_path.iterdir() if ".staging-" in p.name]

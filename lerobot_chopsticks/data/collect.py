@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from collections import Counter, deque
 from collections.abc import Iterator
@@ -19,7 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lerobot_chopsticks.data.options import add_output_arguments, write_mode
+from lerobot_chopsticks.data.options import (
+    add_output_arguments,
+    interrupted_message,
+    output_error,
+    write_mode,
+)
 from lerobot_chopsticks.data.trajectory import EpisodeInfo, RawDataError, Trajectory
 from lerobot_chopsticks.envs import ChopsticksEnvConfig
 
@@ -88,6 +94,7 @@ _worker_error: str | None = None
 def _init_worker(gym_kwargs: dict, video: bool) -> None:
     # An exception here would make multiprocessing respawn the worker forever; run_episode reports it.
     global _worker, _worker_error
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's: it stops the pool
     try:
         if video:
             os.environ.setdefault("MUJOCO_GL", "egl")
@@ -203,22 +210,27 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from lerobot_chopsticks.data.hub import push_dataset
-    from lerobot_chopsticks.data.writer import read_episode_infos, task_string, write_dataset
+    from lerobot_chopsticks.data.writer import (
+        IncompleteDatasetError,
+        read_episode_infos,
+        task_string,
+        write_dataset,
+    )
 
     try:
         task_string(args.task)
     except ValueError as err:
         print(str(err), file=sys.stderr)
         return 2
-    if args.episodes < 1 or args.workers < 1:
-        print("--episodes and --workers must be at least 1", file=sys.stderr)
+    if args.episodes < 1 or args.workers < 1 or (args.max_attempts is not None and args.max_attempts < 1):
+        print("--episodes, --workers and --max-attempts must be at least 1", file=sys.stderr)
         return 2
     mode = write_mode(args)
     seed_start = args.seed_start
     if seed_start is None:
         existing_seeds = [i.seed for i in read_episode_infos(args.root)] if mode == "append" else []
         seed_start = max(existing_seeds, default=-1) + 1
-    max_attempts = args.max_attempts or 3 * args.episodes + 10
+    max_attempts = 3 * args.episodes + 10 if args.max_attempts is None else args.max_attempts
     env_config = ChopsticksEnvConfig(
         task=args.task,
         placement=args.placement,
@@ -243,31 +255,40 @@ def run(args: argparse.Namespace) -> int:
     seeds = range(seed_start, seed_start + max_attempts)
     results = simulate(seeds, args.workers, env_config.gym_kwargs, args.video)
     trajectories = successful_trajectories(results, args.episodes, dropped, on_result)
-    summary = None
+    summary = error = None
     try:
         summary = write_dataset(
-            trajectories, args.root, args.repo_id, args.task, mode, on_episode=lambda _: bar.update(1)
+            trajectories,
+            args.root,
+            args.repo_id,
+            args.task,
+            mode,
+            on_episode=lambda _: bar.update(1),
+            min_episodes=args.episodes,
         )
-    except (FileExistsError, FileNotFoundError, ValueError, EnvSetupError) as err:
-        print(str(err), file=sys.stderr)
+    except IncompleteDatasetError as err:
+        summary, error = err.summary, f"{max_attempts} attempts: {err}"
+    except (ValueError, EnvSetupError) as err:
+        error = str(err)
+    except OSError as err:
+        error = output_error(args.root, err)
+    except KeyboardInterrupt:
+        print(interrupted_message(args.root), file=sys.stderr)
+        return 130
     finally:
         results.close()  # stops the workers
         bar.close()
+    if error is not None:
+        print(error, file=sys.stderr)
     reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(dropped.items())) or "none"
     print(
         f"simulated {attempts} episodes (seeds from {seed_start}): kept "
         f"{summary.episodes_written if summary else 0}, dropped {sum(dropped.values())} ({reasons})"
     )
-    if summary is None:
+    if error is not None:
         return 1
     print(f"{summary.root} holds {summary.total_episodes} episodes ({summary.total_frames} frames)")
     if args.push_to_hub:
         push_dataset(summary.root, args.repo_id, private=args.private)
         print(f"pushed to https://huggingface.co/datasets/{args.repo_id}")
-    if summary.episodes_written < args.episodes:
-        print(
-            f"only {summary.episodes_written} of {args.episodes} successful episodes in {max_attempts} attempts",
-            file=sys.stderr,
-        )
-        return 1
     return 0

@@ -12,7 +12,12 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from lerobot_chopsticks.data.options import add_output_arguments, write_mode
+from lerobot_chopsticks.data.options import (
+    add_output_arguments,
+    interrupted_message,
+    output_error,
+    write_mode,
+)
 from lerobot_chopsticks.data.trajectory import (
     DEFAULT_QUAT_TOLERANCE,
     DEFAULT_TIMESTAMP_TOLERANCE_S,
@@ -111,9 +116,15 @@ def run(args: argparse.Namespace) -> int:
     object_name = valid[0].info.object
     try:
         summary = write_dataset(valid, args.root, args.repo_id, object_name, mode)
-    except (FileExistsError, FileNotFoundError, ValueError) as err:
+    except ValueError as err:
         print(str(err), file=sys.stderr)
         return 1
+    except OSError as err:
+        print(output_error(args.root, err), file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(interrupted_message(args.root), file=sys.stderr)
+        return 130
     print(
         f"converted {summary.episodes_written} trajectories ({summary.frames_written} frames), skipped "
         f"{len(errors)} invalid; {summary.root} now holds {summary.total_episodes} episodes "

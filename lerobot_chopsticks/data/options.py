@@ -25,3 +25,16 @@ def add_output_arguments(parser: argparse.ArgumentParser) -> None:
 
 def write_mode(args: argparse.Namespace) -> str:
     return "overwrite" if args.overwrite else "append" if args.append else "create"
+
+
+def interrupted_message(root: Path) -> str:
+    """What Ctrl-C during writing kept and removed (write_dataset cleans up before it re-raises)."""
+    return f"interrupted: {root} is as it was before this run; the unfinished new dataset was removed"
+
+
+def output_error(root: Path, err: OSError) -> str:
+    """One line for an OSError of writing ``root``: the writer's own name ``root``, the system's
+    (no errno) name another path, e.g. the staging directory in a read-only location."""
+    if err.errno is None:
+        return str(err)
+    return f"cannot write the dataset {root}: {err.strerror} ({err.filename})"

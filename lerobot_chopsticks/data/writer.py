@@ -3,8 +3,10 @@
 Only LeRobot's dataset API writes: ``LeRobotDataset.create`` / ``resume``, ``add_frame``,
 ``save_episode`` (which computes the statistics the LeRobot way) and ``finalize``. The
 dataset is built in a staging directory beside ``root`` and moved into place at the end, so
-a failure leaves ``root`` as it was. Appending copies the existing dataset into staging and
-resumes it there; its earlier files are not rewritten (LeRobot starts new parquet files).
+a failure leaves ``root`` as it was; fewer episodes than required go beside it (``<root>.partial``).
+Appending copies the existing dataset into staging and resumes it there; its earlier files are
+not rewritten (LeRobot starts new parquet files). A staging directory holds a marker naming its
+process, so that the next run removes those of killed runs.
 
 Per-episode metadata (:class:`EpisodeInfo`) is stored as extra columns of LeRobot's own
 ``meta/episodes/*/*.parquet``, so it is pushed with the dataset, kept by LeRobot's merge
@@ -14,10 +16,15 @@ tools and usable in ``LeRobotDataset(..., episode_filter=lambda ep: ep["seed"] <
 from __future__ import annotations
 
 import contextlib
+import glob
+import json
+import logging
+import os
 import shutil
+import socket
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import get_type_hints
 
@@ -38,6 +45,9 @@ _ARROW_TYPES = {str: pa.string(), int: pa.int64(), bool: pa.bool_()}
 EPISODE_COLUMNS: dict[str, pa.DataType] = {
     name: _ARROW_TYPES[hint] for name, hint in get_type_hints(EpisodeInfo).items()
 }
+STAGING_MARKER = "lerobot_chopsticks_staging.json"  # {"host": ..., "pid": ...} of the writing process
+
+logger = logging.getLogger(__name__)
 
 
 class DatasetExistsError(FileExistsError):
@@ -51,6 +61,14 @@ class WriteSummary:
     frames_written: int
     total_episodes: int
     total_frames: int
+
+
+class IncompleteDatasetError(RuntimeError):
+    """Fewer episodes than required: ``root`` was left as it was, ``summary.root`` holds them."""
+
+    def __init__(self, message: str, summary: WriteSummary):
+        super().__init__(message)
+        self.summary = summary
 
 
 def task_string(object_name: str) -> str:
@@ -164,6 +182,8 @@ def _move_into_place(work: Path, root: Path, staging: Path) -> None:
 def _check_target(root: Path, mode: str) -> None:
     if mode not in ("create", "overwrite", "append"):
         raise ValueError(f"mode must be create, overwrite or append, not {mode!r}")
+    if root.exists() and not root.is_dir():
+        raise NotADirectoryError(f"{root} is a file, not a dataset directory")
     exists = root.exists() and any(root.iterdir())
     if exists and mode == "create":
         raise DatasetExistsError(
@@ -173,6 +193,55 @@ def _check_target(root: Path, mode: str) -> None:
         raise FileNotFoundError(f"{root}: no LeRobotDataset to append to")
     if exists and mode == "overwrite" and not is_dataset(root):
         raise DatasetExistsError(f"{root} exists and is not a LeRobotDataset; refusing to overwrite it")
+
+
+def partial_path(root: Path) -> Path:
+    """Where a run that wrote fewer episodes than required leaves them, beside ``root``."""
+    return root.with_name(f"{root.name}.partial")
+
+
+def _make_staging(root: Path) -> Path:
+    staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.staging-", dir=root.parent))
+    owner = {"host": socket.gethostname(), "pid": os.getpid()}
+    (staging / STAGING_MARKER).write_text(json.dumps(owner))
+    return staging
+
+
+def _is_running(owner: dict) -> bool:
+    """Whether the process that wrote a staging marker may still run (always, if on another host)."""
+    if owner.get("host") != socket.gethostname():
+        return True
+    try:
+        os.kill(int(owner["pid"]), 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def remove_stale_staging(root: Path) -> None:
+    """Remove the staging directories of ``root`` whose process is gone (a run killed by SIGKILL).
+
+    Only directories with this module's marker are removed; others are reported and left. A run
+    killed between the two renames of the final swap left the previous dataset in its staging
+    directory and no ``root``: it is moved back first.
+    """
+    for staging in sorted(root.parent.glob(f".{glob.escape(root.name)}.staging-*")):
+        try:
+            owner = json.loads((staging / STAGING_MARKER).read_text())
+        except (OSError, ValueError):
+            logger.warning(f"{staging}: not a staging directory of this project (no marker); left as is")
+            continue
+        if _is_running(owner):
+            logger.warning(f"{staging}: staging directory of a running process ({owner}); left as is")
+            continue
+        previous = staging / "previous"
+        if previous.is_dir() and not root.exists():
+            previous.rename(root)
+            logger.warning(f"restored {root} from {previous} (a run was killed while replacing it)")
+        shutil.rmtree(staging)
+        logger.warning(f"removed {staging}, left by a run that was killed (process {owner['pid']})")
 
 
 def _open(work: Path, repo_id: str, first: Trajectory, resumed: LeRobotDataset | None) -> LeRobotDataset:
@@ -194,19 +263,22 @@ def write_dataset(
     object_name: str,
     mode: str = "create",
     on_episode: Callable[[Trajectory], None] | None = None,
+    min_episodes: int = 1,
 ) -> WriteSummary:
     """Write validated trajectories of one object to the LeRobotDataset at ``root``.
 
     ``mode``: "create" (``root`` must not hold a dataset), "overwrite" or "append". Trajectories
     with ``images`` add the ``observation.images.front`` video stream (LeRobot's encoder).
     ``trajectories`` may be a generator (collection writes while workers simulate);
-    ``on_episode`` is called after each saved episode. Raises ValueError when nothing is written.
+    ``on_episode`` is called after each saved episode. Raises ValueError when nothing is written
+    and IncompleteDatasetError when fewer than ``min_episodes`` are (``root`` is left as it was).
     """
     root = Path(root).resolve()
+    remove_stale_staging(root)
     _check_target(root, mode)
     task = task_string(object_name)
     root.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.staging-", dir=root.parent))
+    staging = _make_staging(root)
     work = staging / "dataset"
     resumed = dataset = None
     infos: dict[int, EpisodeInfo] = {}  # new episode index -> its metadata
@@ -236,6 +308,8 @@ def write_dataset(
         summary = WriteSummary(
             root, len(infos), frames, dataset.meta.total_episodes, dataset.meta.total_frames
         )
+        if len(infos) < min_episodes:
+            raise _set_aside(work, summary, min_episodes)
         _move_into_place(work, root, staging)
     except BaseException:
         opened = dataset if dataset is not None else resumed
@@ -246,6 +320,19 @@ def write_dataset(
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return summary
+
+
+def _set_aside(work: Path, summary: WriteSummary, min_episodes: int) -> IncompleteDatasetError:
+    """Move an incomplete dataset to ``partial_path(root)`` (replacing an earlier one) and say so."""
+    partial = partial_path(summary.root)
+    if is_dataset(partial):
+        shutil.rmtree(partial)
+    work.rename(partial)
+    return IncompleteDatasetError(
+        f"only {summary.episodes_written} of {min_episodes} episodes written: {summary.root} was left "
+        f"as it was, the new dataset ({summary.total_episodes} episodes) is in {partial}",
+        replace(summary, root=partial),
+    )
 
 
 def _save_episode(dataset: LeRobotDataset, traj: Trajectory, task: str) -> None:

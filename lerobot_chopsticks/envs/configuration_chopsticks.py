@@ -9,8 +9,11 @@ from lerobot.envs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from lerobot_chopsticks.layout import ACTION_DIM, STATE_DIM
+from lerobot_chopsticks.objects import OBJECTS
 
 GYM_ID = "lerobot_chopsticks/ChopsticksPick-v0"
+PLACEMENTS = ("random", "grid")
+OBS_TYPES = ("state", "pixels_state")
 
 
 @EnvConfig.register_subclass("chopsticks")
@@ -43,6 +46,14 @@ class ChopsticksEnvConfig(EnvConfig):
     features_map: dict[str, str] = field(default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE})
 
     def __post_init__(self):
+        # Checked here, not by the env: the parser then prints this message alone, before any work.
+        for name, value, allowed in (
+            ("task", self.task, tuple(OBJECTS)),
+            ("placement", self.placement, PLACEMENTS),
+            ("obs_type", self.obs_type, OBS_TYPES),
+        ):
+            if value not in allowed:
+                raise ValueError(f"env.{name} must be one of {', '.join(allowed)}; got {value!r}")
         if self.obs_type == "pixels_state":
             # The env returns {"pixels": {camera: image}}; the datasets call it observation.images.<camera>.
             key = f"pixels/{self.camera}"
