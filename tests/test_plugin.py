@@ -94,6 +94,21 @@ def test_lerobot_eval_parses_to_our_classes(tmp_path, discover):
     assert run_python(code, tmp_path)  # the policy config parsed (its device is asked first)
 
 
+def test_lerobot_eval_reports_a_bad_env_field_before_any_work(tmp_path):
+    argv = ["--env.type=chopsticks", "--env.placement=bogus", "--policy.type=chopsticks_expert"]
+    code = PARSE_AND_STOP.format(script="lerobot_eval", stop_at="make_env", argv=argv)
+    result = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
+    assert result.returncode != 0  # not stopped at make_env: the parser refused the config
+    errors = [line for line in result.stderr.splitlines() if "Error:" in line]
+    assert errors[0] == "ValueError: env.placement must be one of random, grid; got 'bogus'", errors
+
+
 def test_lerobot_train_parses_our_policy(tmp_path):
     argv = [
         "--policy.type=noise_bc",

@@ -262,6 +262,19 @@ def test_invalid_constructor_arguments():
             ChopsticksEnv(**kwargs)
 
 
+@pytest.mark.parametrize(
+    ("field", "value", "allowed"),
+    [
+        ("task", "nonexistent", "cube, ball20, ball14"),
+        ("placement", "bogus", "random, grid"),
+        ("obs_type", "rgb", "state"),
+    ],
+)
+def test_env_config_refuses_unknown_values_naming_the_field(field, value, allowed):
+    with pytest.raises(ValueError, match=f"env.{field} must be one of {allowed}.*got '{value}'"):
+        ChopsticksEnvConfig(**{field: value})
+
+
 def test_env_config_names_the_camera_like_the_datasets():
     from lerobot.envs import env_to_policy_features
 
