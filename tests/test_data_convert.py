@@ -22,7 +22,13 @@ from lerobot_chopsticks.data import writer
 from lerobot_chopsticks.data.features import FPS
 from lerobot_chopsticks.data.raw import write_raw
 from lerobot_chopsticks.data.synthetic import synthetic_trajectory
-from lerobot_chopsticks.data.writer import STAGING_MARKER, read_episode_infos, task_string, write_dataset
+from lerobot_chopsticks.data.writer import (
+    STAGING_MARKER,
+    read_episode_infos,
+    restore_episode_infos,
+    task_string,
+    write_dataset,
+)
 from lerobot_chopsticks.layout import ACTION_NAMES, QUAT, STATE_NAMES
 
 REPO = "tester/chopsticks_ball14"
@@ -417,3 +423,19 @@ def test_ctrl_c_while_writing_keeps_the_old_dataset_and_says_so(tmp_path, capsys
     ]
     assert sorted(p.read_bytes() for p in root.rglob("*") if p.is_file()) == before
     assert not [p for p in tmp_path.iterdir() if ".staging-" in p.name]
+
+
+def test_a_split_loses_the_episode_metadata_and_gets_it_back(tmp_path):
+    from lerobot.datasets.dataset_tools import split_dataset
+
+    root = tmp_path / "ds"
+    write_dataset([synthetic_trajectory(seed, length=20) for seed in range(4)], root, REPO, "ball14")
+    infos = read_episode_infos(root)
+    splits = split_dataset(
+        LeRobotDataset(REPO, root=root), {"train": [0, 2], "val": [1, 3]}, tmp_path / "split"
+    )
+    train = tmp_path / "split" / "train"
+    assert splits["train"].meta.total_episodes == 2
+    assert read_episode_infos(train)[0].trajectory_id == "episode_0"  # LeRobot's split drops our columns
+    restore_episode_infos(train, [infos[0], infos[2]])
+    assert read_episode_infos(train) == [infos[0], infos[2]]

@@ -142,6 +142,12 @@ def _add_episode_columns(root: Path, infos: dict[int, EpisodeInfo]) -> None:
         pq.write_table(table, path)
 
 
+def restore_episode_infos(root: Path, infos: list[EpisodeInfo]) -> None:
+    """Give episode ``i`` of the dataset at ``root`` the metadata ``infos[i]`` where its episodes
+    files lack the columns: LeRobot's ``split_dataset`` (``lerobot-edit-dataset split``) drops them."""
+    _add_episode_columns(Path(root), dict(enumerate(infos)))
+
+
 @contextlib.contextmanager
 def _skip_noop_image_embedding() -> Iterator[None]:
     """Skip LeRobot's image embedding for episodes without ``image`` columns.
