@@ -1,0 +1,30 @@
+"""benchmarks/soak.py at its --tiny size: both phases run to the end and report memory (not timed)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+SOAK = Path(__file__).parent.parent / "benchmarks" / "soak.py"
+
+
+def test_tiny_soak_runs_both_phases_and_reports_memory(tmp_path):
+    out = tmp_path / "soak.json"
+    result = subprocess.run(
+        [sys.executable, str(SOAK), "--tiny", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=600,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    found = json.loads(out.read_text())
+    episodes, record = found["episodes"], found["record"]
+    assert episodes["episodes"] == 3 and sum(episodes["outcomes"].values()) == 3
+    assert (record["steps"], record["episodes"], record["rejected_messages"]) == (300, 3, 0)
+    for phase in (episodes, record):
+        assert 0 < phase["rss_start_mb"] <= phase["rss_peak_mb"]
+        assert phase["rss_end_mb"] <= phase["rss_peak_mb"]
+        assert phase["flat"] == (phase["growth_after_warm_up_mb"] <= found["flat_mb"])
+    assert isinstance(found["warnings"], dict)
