@@ -221,8 +221,8 @@ def _is_running(owner: dict) -> bool:
         os.kill(int(owner["pid"]), 0)
     except ProcessLookupError:
         return False
-    except PermissionError:  # another user's live process
-        return True
+    except PermissionError:  # a live process of another user
+        pass
     return True
 
 

@@ -126,6 +126,7 @@ class PoseStreamTeleop(PoseTargetTeleop, Teleoperator):
         c = self.config
         self.source = UdpSource(c.host, c.port) if c.source == "udp" else FileSource(c.path)
         self.target, self._last_seq, self._reset_pending = None, None, False
+        self._reported = (self.rejected, 0)  # a new source counts its drops from 0
 
     @check_if_not_connected
     def get_action(self) -> RobotAction:
