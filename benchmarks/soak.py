@@ -14,7 +14,7 @@ Two phases in one process:
 For each phase it reports the resident memory (VmRSS) at the start, after a warm-up (the first
 10% of the work: caches, allocator pools, the first dataset files), at the end, and the largest
 value sampled; and every warning (Python ``warnings`` and log records of level WARNING or
-higher, counted by their first 100 characters). "Flat" means: from the warm-up to the end, the
+higher, counted by their first 100 characters with numbers as ``#``). "Flat" means: from the warm-up to the end, the
 resident memory grows by at most ``FLAT_MB`` (20 MB); a leak of 200 bytes per step would add
 20 MB over 100 000 steps.
 """
@@ -26,6 +26,7 @@ import json
 import logging
 import math
 import platform
+import re
 import tempfile
 import time
 import warnings
@@ -73,13 +74,18 @@ class Memory:
         }
 
 
+def warning_key(kind: str, message: str) -> str:
+    """One key per kind of warning: "running slower (79.3 Hz)" and "(60.0 Hz)" count together."""
+    return f"{kind} {re.sub(r'[0-9]+(\.[0-9]+)?', '#', message)[:100]}"
+
+
 class WarningCounter(logging.Handler):
     def __init__(self):
         super().__init__(level=logging.WARNING)
         self.counts: Counter = Counter()
 
     def emit(self, record: logging.LogRecord) -> None:
-        self.counts[f"{record.levelname} {record.getMessage()[:100]}"] += 1
+        self.counts[warning_key(record.levelname, record.getMessage())] += 1
 
 
 def soak_episodes(episodes: int) -> dict:
@@ -211,7 +217,7 @@ def run(episodes: int, steps: int, episode_steps: int) -> dict:
             "record": soak_record(steps, episode_steps, Path(tmp)),
         }
     logging.getLogger().removeHandler(counter)
-    counter.counts.update(f"{w.category.__name__} {str(w.message)[:100]}" for w in caught)
+    counter.counts.update(warning_key(w.category.__name__, str(w.message)) for w in caught)
     results["warnings"] = dict(counter.counts)
     return results
 
