@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -65,7 +64,7 @@ def add_environment_state(root: Path) -> bool:
     from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 
     from lerobot_chopsticks.data.features import environment_state_feature
-    from lerobot_chopsticks.data.writer import move_into_place
+    from lerobot_chopsticks.data.writer import make_staging, move_into_place
     from lerobot_chopsticks.layout import OBJECT, STATE_NAMES
 
     root = Path(root).resolve()
@@ -80,7 +79,7 @@ def add_environment_state(root: Path) -> bool:
     # The order in which add_features reads the data files.
     files = sorted((root / "data").glob("*/*.parquet"))
     states = np.concatenate([np.stack(pd.read_parquet(f, columns=[OBS_STATE])[OBS_STATE]) for f in files])
-    staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.upgrade-", dir=root.parent))
+    staging = make_staging(root)
     work = staging / "dataset"
     try:
         upgraded = add_features(
