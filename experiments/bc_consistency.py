@@ -57,7 +57,9 @@ def main() -> None:
         "policy": str(args.policy),
         "frames": len(demos.states),
         "max_abs_difference_eval_path_vs_bare_network": float(np.abs(eval_path - bare).max()),
-        "errors_per_phase": open_loop_errors(lambda s: through_eval_path(s), demos.states, demos.actions, phases),
+        "errors_per_phase": open_loop_errors(
+            lambda s: through_eval_path(s), demos.states, demos.actions, phases
+        ),
     }
     text = json.dumps(result, indent=1)
     print(text)

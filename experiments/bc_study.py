@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch import Tensor
+from torch.nn.functional import normalize
 
 from lerobot_chopsticks.frames import action_from_object_frame, action_to_object_frame, state_to_object_frame
 from lerobot_chopsticks.layout import OBJECT, OPENING, POS, QUAT
@@ -33,8 +35,6 @@ from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import (
     bc_loss,
     noise_dims_mask,
 )
-from torch import Tensor
-from torch.nn.functional import normalize
 
 VALIDATION_START_SEED = 200_000
 DAGGER_START_SEED = 300_000
@@ -174,7 +174,9 @@ def rollout(env, policy, task: str, seed: int, beta: float = 0.0, rng=None) -> E
     return Episode(seed, bool(info["is_success"]), n, np.array(states), np.array(labels), phases)
 
 
-def evaluate(policy, task: str, episodes: int, start_seed: int = VALIDATION_START_SEED, **env_kw) -> list[Episode]:
+def evaluate(
+    policy, task: str, episodes: int, start_seed: int = VALIDATION_START_SEED, **env_kw
+) -> list[Episode]:
     from lerobot_chopsticks.sim.env import ChopsticksEnv
 
     env = ChopsticksEnv(task, placement="random", **env_kw)
@@ -195,7 +197,11 @@ def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 def summarise(episodes: list[Episode]) -> dict:
     k = sum(e.success for e in episodes)
-    return {"success": f"{k}/{len(episodes)}", "rate": 100.0 * k / len(episodes), "ci95": wilson(k, len(episodes))}
+    return {
+        "success": f"{k}/{len(episodes)}",
+        "rate": 100.0 * k / len(episodes),
+        "ci95": wilson(k, len(episodes)),
+    }
 
 
 # ----------------------------------------------------------------------------- noisy demonstrations
@@ -355,13 +361,31 @@ def main() -> None:
 
     if args.mode == "open-loop":
         held = demos.episode >= int(0.9 * n_eps)
-        net = train(demos.states[~held], demos.actions[~held], settings, args.frame, args.steps, seed=args.seed)
-        phases = phase_of_demos(Demos(demos.states[held], demos.actions[held], demos.episode[held]), args.task)
-        result["held_out"] = open_loop_errors(Learner(net, args.frame), demos.states[held], demos.actions[held], phases)
-        phases_train = phase_of_demos(Demos(demos.states[~held], demos.actions[~held], demos.episode[~held]), args.task)
-        result["train"] = open_loop_errors(Learner(net, args.frame), demos.states[~held], demos.actions[~held], phases_train)
+        net = train(
+            demos.states[~held], demos.actions[~held], settings, args.frame, args.steps, seed=args.seed
+        )
+        phases = phase_of_demos(
+            Demos(demos.states[held], demos.actions[held], demos.episode[held]), args.task
+        )
+        result["held_out"] = open_loop_errors(
+            Learner(net, args.frame), demos.states[held], demos.actions[held], phases
+        )
+        phases_train = phase_of_demos(
+            Demos(demos.states[~held], demos.actions[~held], demos.episode[~held]), args.task
+        )
+        result["train"] = open_loop_errors(
+            Learner(net, args.frame), demos.states[~held], demos.actions[~held], phases_train
+        )
     elif args.mode == "rollouts":
-        net = train(demos.states, demos.actions, settings, args.frame, args.steps, seed=args.seed, residual=args.residual)
+        net = train(
+            demos.states,
+            demos.actions,
+            settings,
+            args.frame,
+            args.steps,
+            seed=args.seed,
+            residual=args.residual,
+        )
         if args.save:
             torch.save(net.state_dict(), args.save)
         eps = evaluate(Learner(net, args.frame), args.task, args.episodes, **env_kw)
@@ -374,12 +398,16 @@ def main() -> None:
         rounds = []
         seed = DAGGER_START_SEED
         for r in range(args.rounds + 1):
-            net = train(states, labels, settings, args.frame, args.steps, seed=args.seed, residual=args.residual)
+            net = train(
+                states, labels, settings, args.frame, args.steps, seed=args.seed, residual=args.residual
+            )
             if args.save:
                 torch.save(net.state_dict(), args.save.with_name(f"{args.save.stem}_round{r}.pt"))
             learner = Learner(net, args.frame)
             val = summarise(evaluate(learner, args.task, args.episodes, **env_kw))
-            rounds.append({"round": r, "labels": len(states), "validation": val, "elapsed_s": round(time.time() - t0)})
+            rounds.append(
+                {"round": r, "labels": len(states), "validation": val, "elapsed_s": round(time.time() - t0)}
+            )
             print(json.dumps(rounds[-1]), flush=True)
             if r == args.rounds:
                 break
