@@ -28,12 +28,13 @@ from torch.nn.functional import normalize
 
 from lerobot_chopsticks.frames import action_from_object_frame, action_to_object_frame, state_to_object_frame
 from lerobot_chopsticks.layout import OBJECT, OPENING, POS, QUAT
+from lerobot_chopsticks.noise import inject_state_noise
 from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import BCSettings
 from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import (
     MIN_STD,
     BCNetwork,
-    bc_loss,
     noise_dims_mask,
+    pose_loss,
 )
 
 VALIDATION_START_SEED = 200_000
@@ -101,6 +102,7 @@ def train(
     lr: float = 1e-3,
     weights: np.ndarray | None = None,
     residual: bool = False,
+    noise_scale: str = "std",
 ) -> BCNetwork:
     """The project's BC network trained on (states, actions) with its own loss and noise."""
     torch.manual_seed(seed)
@@ -109,6 +111,9 @@ def train(
     std, mean = s.std(0), s.mean(0)
     net.set_state_stats({"mean": mean.numpy(), "std": std.numpy()})
     dims = noise_dims_mask(settings.noise_dims)
+    # sigma_hat of the paper's noise: the std per dimension (the project's reading), the variance
+    # (the paper's words), or 1 ("sigma = eta also achieves comparable performance").
+    sigma_hat = {"std": std, "var": std.square(), "unit": torch.ones_like(std)}[noise_scale]
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     gen = torch.Generator().manual_seed(seed)
     probs = None if weights is None else torch.as_tensor(weights / weights.sum(), dtype=torch.float64)
@@ -118,7 +123,12 @@ def train(
             idx = torch.randint(len(s), (batch,), generator=gen)
         else:
             idx = torch.multinomial(probs, batch, replacement=True, generator=gen)
-        loss, _ = bc_loss(net, settings, dims, s[idx], a[idx], add_noise=settings.noise_eta > 0)
+        state = s[idx]
+        if settings.noise_eta > 0:
+            state, _ = inject_state_noise(state, sigma_hat, settings.noise_eta, settings.noise_fraction, dims)
+        loss, _ = pose_loss(
+            net(state), a[idx], settings.position_weight, settings.rotation_weight, settings.opening_weight
+        )
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -340,6 +350,7 @@ def main() -> None:
     p.add_argument("--round-episodes", type=int, default=50, help="DAgger rollouts per round")
     p.add_argument("--no-model-error", action="store_true")
     p.add_argument("--residual", action="store_true", help="skip connection: target = state pose + MLP")
+    p.add_argument("--noise-scale", choices=["std", "var", "unit"], default="std", help="sigma_hat")
     p.add_argument("--save", type=Path, default=None, help="save the (last) network's state_dict here")
     p.add_argument("--out", type=Path, default=None, help="JSON output")
     p.add_argument("--pos-noise", type=float, default=0.003, help="noisy-demos: m")
@@ -385,6 +396,7 @@ def main() -> None:
             args.steps,
             seed=args.seed,
             residual=args.residual,
+            noise_scale=args.noise_scale,
         )
         if args.save:
             torch.save(net.state_dict(), args.save)
@@ -399,7 +411,14 @@ def main() -> None:
         seed = DAGGER_START_SEED
         for r in range(args.rounds + 1):
             net = train(
-                states, labels, settings, args.frame, args.steps, seed=args.seed, residual=args.residual
+                states,
+                labels,
+                settings,
+                args.frame,
+                args.steps,
+                seed=args.seed,
+                residual=args.residual,
+                noise_scale=args.noise_scale,
             )
             if args.save:
                 torch.save(net.state_dict(), args.save.with_name(f"{args.save.stem}_round{r}.pt"))
