@@ -7,42 +7,15 @@ import torch
 from scipy import stats
 
 from lerobot_chopsticks.noise_gym import run_noise_experiment
-from lerobot_chopsticks.noise_gym.bc import train_bc
-from lerobot_chopsticks.noise_gym.experts import linearize_env_step, make_expert
+from lerobot_chopsticks.noise_gym.bc import noise_sigma_hat, train_bc
+from lerobot_chopsticks.noise_gym.cs285 import REFERENCE_DIR, ExpertPolicy, load_expert_data
+from lerobot_chopsticks.noise_gym.experts import linearize_env_step
 from lerobot_chopsticks.noise_gym.rollout import rollout
-from lerobot_chopsticks.noise_gym.stats import paired_ttest
+from lerobot_chopsticks.noise_gym.tasks import get_task
 
 
-def test_paired_ttest_matches_hand_computed_values():
-    # d = [2, 3, 1]: mean 2, sd 1, t = 2 / (1 / sqrt 3); df 2: p = 1 - t / sqrt(2 + t^2)
-    r = paired_ttest([3, 5, 4], [1, 2, 3])
-    assert r.n == 3 and r.mean_diff == 2 and r.sd_diff == pytest.approx(1.0)
-    assert r.t == pytest.approx(2 * math.sqrt(3))
-    assert r.p == pytest.approx(1 - math.sqrt(12 / 14))
-    # d = [1, 3]: t = 2 / (sqrt 2 / sqrt 2) = 2; df 1 (Cauchy): p = 1 - 2 atan(t) / pi
-    r = paired_ttest([2, 5], [1, 2])
-    assert r.t == pytest.approx(2.0)
-    assert r.p == pytest.approx(1 - 2 * math.atan(2) / math.pi)
-    # the sign follows treated - control
-    assert paired_ttest([1, 2], [2, 5]).t == pytest.approx(-2.0)
-
-
-def test_paired_ttest_matches_scipy():
-    rng = np.random.default_rng(0)
-    a, b = rng.normal(size=7), rng.normal(size=7)
-    ours, ref = paired_ttest(a, b), stats.ttest_rel(a, b)
-    assert ours.t == pytest.approx(ref.statistic) and ours.p == pytest.approx(ref.pvalue)
-
-
-def test_paired_ttest_degenerate_and_bad_input():
-    same = paired_ttest([1.0, 2.0], [1.0, 2.0])
-    assert math.isnan(same.t) and math.isnan(same.p)
-    shifted = paired_ttest([2.0, 3.0], [1.0, 2.0])
-    assert shifted.t == math.inf and shifted.p == 0.0
-    with pytest.raises(ValueError, match="at least 2"):
-        paired_ttest([1.0], [2.0])
-    with pytest.raises(ValueError, match="equal length"):
-        paired_ttest([1.0, 2.0], [1.0, 2.0, 3.0])
+def make_expert(name):
+    return get_task(name, REFERENCE_DIR).make_expert()
 
 
 def test_linearisation_predicts_a_small_env_step():
@@ -71,9 +44,9 @@ def test_experts_solve_their_tasks(task, good_enough):
     assert result.returns.min() >= good_enough
 
 
-def test_make_expert_rejects_unknown_task():
-    with pytest.raises(ValueError, match="no expert for 'Hopper-v5'"):
-        make_expert("Hopper-v5")
+def test_get_task_rejects_unknown_task():
+    with pytest.raises(ValueError, match="no expert for 'Pusher-v5'"):
+        get_task("Pusher-v5", REFERENCE_DIR)
 
 
 def test_rollout_records_each_observation_once_in_order():
@@ -109,31 +82,121 @@ def test_train_bc_fits_and_pairs_agents_by_seed():
     assert not np.allclose(plain(states), noisy(states))
 
 
+def _write_tiny_reference(folder, obs_dim=11, act_dim=3, steps=(30, 20), seed=0):
+    """CS285-layout files, tiny: Hopper data and policy (its dimensions), a Humanoid policy."""
+    rng = np.random.default_rng(seed)
+    data = {}
+    for i, n in enumerate(steps):
+        data[f"path{i}_observation"] = rng.normal(size=(n, obs_dim)).astype(np.float32)
+        data[f"path{i}_action"] = rng.normal(size=(n, act_dim)).astype(np.float32)
+        data[f"path{i}_reward"] = np.full(n, i + 1.0, dtype=np.float32)
+        data[f"path{i}_next_observation"] = data[f"path{i}_observation"]
+        data[f"path{i}_terminal"] = np.zeros(n, dtype=np.float32)
+    np.savez(folder / "expert_data_Hopper-v2.npz", **data)
+    policy = _tiny_policy(rng, obs_dim, act_dim)
+    np.savez(folder / "expert_policy_Hopper.npz", **policy)
+    np.savez(folder / "expert_policy_Humanoid.npz", **_tiny_policy(rng, 376, 17))
+    return data, policy
+
+
+def _tiny_policy(rng, obs_dim, act_dim):
+    mean = rng.normal(size=(1, obs_dim))
+    return {
+        "obsnorm_mean": mean,
+        "obsnorm_meansq": mean**2 + 4.0,  # std 2
+        "hidden0_W": rng.normal(size=(obs_dim, 5)),
+        "hidden0_b": rng.normal(size=(1, 5)),
+        "out_W": rng.normal(size=(5, act_dim)),
+        "out_b": rng.normal(size=(1, act_dim)),
+        "logstdevs": np.zeros((1, act_dim)),
+        "nonlin": np.array("tanh"),
+    }
+
+
+def test_load_expert_data_concatenates_paths_in_order(tmp_path):
+    data, _ = _write_tiny_reference(tmp_path)
+    loaded = load_expert_data(tmp_path / "expert_data_Hopper-v2.npz")
+    assert loaded.states.shape == (50, 11) and loaded.actions.shape == (50, 3)
+    assert loaded.states.dtype == np.float64
+    assert np.array_equal(loaded.states[30:], data["path1_observation"])
+    assert np.array_equal(loaded.actions[:30], data["path0_action"])
+    assert loaded.returns.tolist() == [30.0, 40.0]
+    del data["path1_reward"]
+    np.savez(tmp_path / "broken.npz", **data)
+    with pytest.raises(KeyError, match=r"broken\.npz: no key 'path1_reward'"):
+        load_expert_data(tmp_path / "broken.npz")
+
+
+def test_expert_policy_is_the_normalised_tanh_mlp(tmp_path):
+    _, p = _write_tiny_reference(tmp_path)
+    expert = ExpertPolicy(tmp_path / "expert_policy_Hopper.npz")
+    obs = np.random.default_rng(1).normal(size=(4, 11))
+    h = np.tanh((obs - p["obsnorm_mean"]) / (2.0 + 1e-6) @ p["hidden0_W"] + p["hidden0_b"])
+    assert np.allclose(expert(obs), h @ p["out_W"] + p["out_b"])
+    np.savez(tmp_path / "relu.npz", **{**p, "nonlin": np.array("relu")})
+    with pytest.raises(ValueError, match=r"relu\.npz: key 'nonlin' is 'relu'"):
+        ExpertPolicy(tmp_path / "relu.npz")
+
+
+@pytest.mark.parametrize("env", ["Ant", "HalfCheetah", "Hopper", "Walker2d"])
+def test_reference_experts_reproduce_their_data(env):
+    # the real files (CI has ../shared/ beside the clone): the policy's mean action is the label
+    data = load_expert_data(REFERENCE_DIR / f"expert_data_{env}-v2.npz")
+    expert = ExpertPolicy(REFERENCE_DIR / f"expert_policy_{env}.npz")
+    assert data.states.shape[0] == 2000 and data.returns.min() > 3700
+    assert np.allclose(expert(data.states), data.actions, atol=1e-4)
+
+
+@pytest.mark.parametrize("name", ["Ant-v4", "Hopper-v5"])
+def test_reference_expert_still_performs_in_gymnasium(name):
+    task = get_task(name, REFERENCE_DIR)
+    result = rollout(task.env_id, task.make_expert(), seeds=[0], env_kwargs=task.env_kwargs)
+    assert result.lengths.tolist() == [1000] and result.returns.min() > 3500
+
+
+def test_noise_sigma_hat_definitions():
+    x = torch.tensor([[0.0, 0.0], [2.0, 4.0]])
+    assert torch.allclose(noise_sigma_hat(x, "std"), torch.tensor([2.0, 8.0]).sqrt())  # ddof = 1
+    assert torch.allclose(noise_sigma_hat(x, "var"), torch.tensor([2.0, 8.0]))
+    assert torch.equal(noise_sigma_hat(x, "unit"), torch.ones(2))
+    with pytest.raises(ValueError, match="noise_scale must be one of"):
+        noise_sigma_hat(x, "cov")
+
+
 def test_run_noise_experiment_tiny(tmp_path):
-    tasks = ("InvertedPendulum-v5", "Reacher-v5")
+    _write_tiny_reference(tmp_path)
+    tasks = ("Hopper-v5", "Humanoid-v4", "Reacher-v5")
+    demos = {"Hopper-v5": "data", "Humanoid-v4": "data", "Reacher-v5": 1}
+    out = tmp_path / "out"
     summary = run_noise_experiment(
-        tmp_path, tasks=tasks, n_demos=1, n_seeds=2, train_steps=20, n_eval_episodes=2, eta=0.5
+        out, tasks, demos, n_seeds=2, train_steps=20, n_eval_episodes=2, eta=0.5, reference_dir=tmp_path
     )
-    assert json.loads((tmp_path / "noise_gym.json").read_text()) == summary
-    assert (tmp_path / "noise_gym.png").stat().st_size > 0
+    assert json.loads((out / "noise_gym.json").read_text()) == summary
+    assert (out / "noise_gym.png").stat().st_size > 0
     assert list(summary["tasks"]) == list(tasks)
-    for r in summary["tasks"].values():
-        assert r["seeds"] == [0, 1] and r["n"] == 2 and r["eta"] == 0.5
-        assert len(r["without_noise"]) == len(r["with_noise"]) == 2
-        assert r["mean_with_noise"] == pytest.approx(np.mean(r["with_noise"]))
-        assert r["std_without_noise"] == pytest.approx(np.std(r["without_noise"], ddof=1))
-        test = paired_ttest(r["with_noise"], r["without_noise"])
-        assert r["mean_diff"] == pytest.approx(test.mean_diff)
-        assert r["t"] == (pytest.approx(test.t) if math.isfinite(test.t) else None)
-    assert summary["tasks"]["Reacher-v5"]["n_demo_samples"] == 50
+    humanoid = summary["tasks"]["Humanoid-v4"]  # no data file: expert evaluated, no agents
+    assert humanoid["agents"] is None and len(humanoid["expert_returns"]) == 2
+    hopper, reacher = summary["tasks"]["Hopper-v5"], summary["tasks"]["Reacher-v5"]
+    assert hopper["n_demo_samples"] == 50 and hopper["demo_returns"] == [30.0, 40.0]
+    assert reacher["n_demo_samples"] == 50 and reacher["demos"].startswith("1 expert episodes")
+    for r in (hopper, reacher):
+        assert r["seeds"] == [0, 1] and r["eta"] == 0.5
+        agents = r["agents"]
+        assert len(agents["without_noise"]) == len(agents["with_noise"]) == 2
+        assert r["mean_with_noise"] == pytest.approx(np.mean(agents["with_noise"]))
+        assert r["std_without_noise"] == pytest.approx(np.std(agents["without_noise"], ddof=1))
+        test = stats.ttest_rel(agents["with_noise"], agents["without_noise"])
+        assert r["t"] == (pytest.approx(test.statistic) if math.isfinite(test.statistic) else None)
 
 
 def test_run_noise_experiment_rejects_bad_arguments_before_writing(tmp_path):
     out = tmp_path / "out"
-    with pytest.raises(ValueError, match="no expert for 'Hopper-v5'"):
-        run_noise_experiment(out, tasks=("Reacher-v5", "Hopper-v5"), n_demos=1, train_steps=1)
+    with pytest.raises(ValueError, match="no expert for 'Pusher-v5'"):
+        run_noise_experiment(out, tasks=("Reacher-v5", "Pusher-v5"), demos=1, train_steps=1)
     with pytest.raises(ValueError, match="n_seeds must be >= 2"):
-        run_noise_experiment(out, tasks=("Reacher-v5",), n_demos=1, n_seeds=1, train_steps=1)
+        run_noise_experiment(out, tasks=("Reacher-v5",), demos=1, n_seeds=1, train_steps=1)
     with pytest.raises(ValueError, match=r"eta has no value for tasks \['Reacher-v5'\]"):
-        run_noise_experiment(out, tasks=("Reacher-v5",), n_demos=1, train_steps=1, eta={"Pusher-v5": 1.0})
+        run_noise_experiment(out, tasks=("Reacher-v5",), demos=1, train_steps=1, eta={"Pusher-v5": 1.0})
+    with pytest.raises(ValueError, match="noise_scale must be one of"):
+        run_noise_experiment(out, tasks=("Reacher-v5",), demos=1, train_steps=1, noise_scale="cov")
     assert not out.exists()

@@ -37,6 +37,24 @@ class BCAgent:
         return self.net((x - self.mean) / self.std).numpy().astype(np.float64)
 
 
+# Per-dimension sigma_hat of the noise; its std is eta * sigma_hat. The paper's text: "sigma_hat
+# is the variance of each dimension" ("var"); "sigma = eta also achieves comparable performance"
+# ("unit"); "std" reads sigma_hat as the spread in the state's own units. A covariance of
+# eta * variance (the other reading of N(0, sigma)) is "std" with eta -> sqrt(eta).
+NOISE_SCALES = ("std", "var", "unit")
+
+
+def noise_sigma_hat(states: torch.Tensor, noise_scale: str) -> torch.Tensor:
+    """sigma_hat (D,) of ``states`` (N, D) under one of ``NOISE_SCALES``."""
+    if noise_scale == "std":
+        return states.std(dim=0)
+    if noise_scale == "var":
+        return states.var(dim=0)
+    if noise_scale == "unit":
+        return torch.ones(states.shape[1])
+    raise ValueError(f"noise_scale must be one of {NOISE_SCALES}, got {noise_scale!r}")
+
+
 @single_torch_thread()
 def train_bc(
     states: np.ndarray,
@@ -45,21 +63,22 @@ def train_bc(
     eta: float,
     steps: int,
     fraction: float = 0.2,
+    noise_scale: str = "std",
     batch_size: int = 256,
     lr: float = 1e-3,
 ) -> BCAgent:
     """Fit ``build_mlp`` to (state, action) pairs by MSE with Adam.
 
     With ``eta > 0`` a ``fraction`` of every batch has its states perturbed by
-    ``inject_state_noise`` (std = eta * per-dimension std of the demo states), labels kept.
+    ``inject_state_noise`` (std = eta * ``noise_sigma_hat``), labels kept.
     ``seed`` fixes the initial weights and the sequence of batches; the noise has its own
     generator, so agents with the same seed and different ``eta`` see identical batches from
     identical weights and differ only by the noise (what pairs them in the t-test).
     """
     x = torch.as_tensor(states, dtype=torch.float32)
     y = torch.as_tensor(actions, dtype=torch.float32)
-    sigma_hat = x.std(dim=0)
-    mean, scale = x.mean(dim=0), torch.where(sigma_hat > 1e-6, sigma_hat, torch.ones_like(sigma_hat))
+    spread, sigma_hat = x.std(dim=0), noise_sigma_hat(x, noise_scale)
+    mean, scale = x.mean(dim=0), torch.where(spread > 1e-6, spread, torch.ones_like(spread))
     with torch.random.fork_rng():  # seeded initial weights without touching the caller's RNG
         torch.manual_seed(seed)
         net = build_mlp(x.shape[1], y.shape[1])

@@ -1,7 +1,7 @@
 """Analytic experts for standard gymnasium MuJoCo tasks, acting from the observation alone.
 
-The paper's MuJoCo demonstrations came from RL agents that cannot be downloaded here, so the
-demonstrators are written out: LQR on a linearisation taken from MuJoCo itself for the
+Extra tasks beside the paper's (whose experts are the CS285 policies, ``cs285.py``): here the
+demonstrators are written out, LQR on a linearisation taken from MuJoCo itself for the
 pendulums, inverse kinematics plus joint PD for Reacher. Every expert maps a batch of
 observations (N, obs_dim) to a batch of actions (N, act_dim) inside the action bounds.
 
@@ -121,10 +121,3 @@ EXPERTS: dict[str, Callable[[], Expert]] = {
     ),
     "Reacher-v5": ReacherExpert,
 }
-
-
-def make_expert(env_id: str) -> Expert:
-    """The project's expert for ``env_id``; raises for tasks without one."""
-    if env_id not in EXPERTS:
-        raise ValueError(f"no expert for {env_id!r}; known tasks: {sorted(EXPERTS)}")
-    return EXPERTS[env_id]()

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -19,13 +19,20 @@ class Rollouts:
     actions: np.ndarray  # (steps, act_dim) the actions taken on them, if recorded
 
 
-def rollout(env_id: str, policy: Policy, seeds: Sequence[int], record: bool = False) -> Rollouts:
-    """Run one episode per seed (``env.reset(seed=s)``) with ``policy`` mapping (N, obs) -> (N, act).
+def rollout(
+    env_id: str,
+    policy: Policy,
+    seeds: Sequence[int],
+    record: bool = False,
+    env_kwargs: Mapping | None = None,
+) -> Rollouts:
+    """Run one episode per seed (``env.reset(seed=s)``) of ``gym.make(env_id, **env_kwargs)``
+    with ``policy`` mapping (N, obs) -> (N, act).
 
     Actions are clipped to the action space. Episodes end at termination or at the registered
     time limit. With ``record`` the (observation, action) pairs are returned, in episode order.
     """
-    envs = [gym.make(env_id) for _ in seeds]
+    envs = [gym.make(env_id, **(env_kwargs or {})) for _ in seeds]
     space = envs[0].action_space
     obs = np.stack([env.reset(seed=int(s))[0] for env, s in zip(envs, seeds, strict=True)])
     returns = np.zeros(len(envs))

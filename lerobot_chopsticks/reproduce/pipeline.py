@@ -7,7 +7,7 @@ the command runs again; an unfinished one is redone from scratch):
 2. ``train:<agent>:<object>``  the six agents of Table I (``lerobot-train --config_path=configs/<agent>.json``)
 3. ``eval:<row>:<object>``     25 grid trials per row and object (LeRobot's ``eval_policy``), Replay included
 4. ``report``                  table_1.md/json, heatmaps.png, covariate_shift.png/json
-5. ``noise_gym``               noise injection on gymnasium MuJoCo tasks (noise_gym.json/png)
+5. ``noise_gym``               noise injection on the paper's MuJoCo tasks, CS285 experts (noise_gym.json/png)
 """
 
 from __future__ import annotations
