@@ -34,14 +34,15 @@ DEMOS = dict.fromkeys(PAPER_TASKS, "data") | {
     "InvertedDoublePendulum-v5": 10,
     "Reacher-v5": 20,
 }
-# Noise scale per task (noise_scale "std"): chosen on validation agents and episodes, never on
-# the reported ones (`experiments/noise_gym.py --validate`; docs/RESULTS.md lists the sweep).
+# Noise scale per task (noise_scale "std"): the eta with the best mean return with noise on
+# validation agents and episodes, never on the reported ones (`experiments/noise_gym.py --size
+# quick --validate 0.01,0.03,0.1,0.3,1 --validation-seeds 2`; the sweep is in docs/RESULTS.md).
 ETA = {
-    "Ant-v4": 0.1,
-    "HalfCheetah-v5": 0.1,
+    "Ant-v4": 0.03,
+    "HalfCheetah-v5": 0.01,
     "Hopper-v5": 0.1,
-    "Walker2d-v5": 0.1,
-    "Humanoid-v4": 0.1,
+    "Walker2d-v5": 0.01,
+    "Humanoid-v4": 0.1,  # not used: no data, and its expert fails (docs/RESULTS.md)
     "InvertedPendulum-v5": 1.0,
     "InvertedDoublePendulum-v5": 0.3,
     "Reacher-v5": 0.1,
