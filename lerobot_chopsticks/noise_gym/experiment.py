@@ -176,6 +176,7 @@ def plot_results(summary: dict, path: Path) -> None:
         ax.set_ylabel("mean return")
         if r["agents"] is None:
             ax.set_title(f"{task}\n{r['demos']}: no agents", fontsize=9)
+            ax.set_xticks([])
             continue
         means = [r["mean_without_noise"], r["mean_with_noise"]]
         stds = [r["std_without_noise"], r["std_with_noise"]]
