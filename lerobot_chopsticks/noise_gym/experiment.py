@@ -115,8 +115,10 @@ def run_noise_experiment(
                     task.env_id, expert, range(int(source)), record=True, env_kwargs=task.env_kwargs
                 )
                 states, actions = rec.states, rec.actions
-                r |= {"demos": f"{int(source)} expert episodes (env seeds 0-{int(source) - 1})"}
-                r["demo_returns"] = rec.returns.tolist()
+                r |= {
+                    "demos": f"{int(source)} expert episodes (env seeds 0-{int(source) - 1})",
+                    "demo_returns": rec.returns.tolist(),
+                }
             scores: dict[str, list[float]] = {"without_noise": [], "with_noise": []}
             for seed in agent_seeds:
                 for condition, cond_eta in (("without_noise", 0.0), ("with_noise", eta_of[name])):
