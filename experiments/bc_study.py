@@ -79,15 +79,16 @@ def to_frame(states: np.ndarray, actions: np.ndarray | None, frame: str):
 
 
 class ResidualBCNetwork(BCNetwork):
-    """The BC network with a skip connection: target pose = state's pose + MLP output (the
-    quaternion renormalised). Same inputs, outputs, loss and noise; only the parametrisation."""
+    """The BC network with a skip connection on the pose: target position and quaternion = the
+    state's + MLP output (renormalised); the opening stays absolute. Same inputs, outputs, loss
+    and noise; only the parametrisation."""
 
     def forward(self, state: Tensor) -> Tensor:
         scale = torch.where(self.state_std > MIN_STD, self.state_std, torch.ones_like(self.state_std))
         out = self.mlp((state - self.state_mean) / scale)
         pos = state[:, POS] + 0.01 * out[:, POS]  # metres: the MLP's unit output is 1 cm
         quat = normalize(state[:, QUAT] + 0.1 * out[:, QUAT], dim=-1)
-        opening = state[:, OPENING : OPENING + 1] + 0.1 * out[:, OPENING : OPENING + 1]
+        opening = out[:, OPENING : OPENING + 1]  # absolute: a residual would copy the opening
         return torch.cat([pos, quat, opening], dim=-1)
 
 
