@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from lerobot.datasets import LeRobotDataset
@@ -96,3 +97,61 @@ def test_a_failed_overwrite_keeps_the_old_dataset_byte_identical(tmp_path, capsy
 def test_max_attempts_must_be_positive(tmp_path, capsys):
     assert collect(tmp_path / "ds", "--episodes", "1", "--max-attempts", "0") == 2
     assert "--max-attempts must be at least 1" in capsys.readouterr().err
+
+
+DART = (0.002, 0.01)  # tip position std per axis (m), opening std (rad)
+
+
+def dart_episode(seed: int, dart):
+    """``collect``'s episode in an env that records the actions it executes."""
+    from lerobot_chopsticks.data.collect import _episode
+    from lerobot_chopsticks.sim.env import ChopsticksEnv
+    from lerobot_chopsticks.sim.expert import ScriptedExpert
+
+    env, executed = ChopsticksEnv("ball14", placement="random"), []
+    step = env.step
+    env.step = lambda action: (executed.append(np.array(action)), step(action))[1]
+    result = _episode(env, ScriptedExpert("ball14"), False, seed, dart)
+    assert result.outcome == "success"
+    return result.trajectory, np.array(executed)
+
+
+def test_dart_records_the_clean_expert_labels_and_executes_them_with_seeded_noise():
+    from lerobot_chopsticks.layout import OPENING, POS, QUAT
+    from lerobot_chopsticks.sim.expert import ScriptedExpert
+
+    traj, executed = dart_episode(0, DART)
+    assert traj.info.source == "sim_dart:pos=0.002,opening=0.01"
+    shadow = ScriptedExpert("ball14")
+    shadow.reset(0)
+    np.testing.assert_array_equal(traj.actions, [shadow.act(s) for s in traj.states])
+    noise = executed - traj.actions
+    assert np.all(noise[:, QUAT] == 0)
+    assert np.std(noise[:, POS]) == pytest.approx(DART[0], rel=0.2)
+    assert np.std(noise[:, OPENING]) == pytest.approx(DART[1], rel=0.25)
+    assert abs(np.mean(noise[:, POS])) < 0.3 * DART[0]
+    again, executed_again = dart_episode(0, DART)  # the noise is the seed's: the episode repeats
+    np.testing.assert_array_equal(executed_again, executed)
+    np.testing.assert_array_equal(again.states, traj.states)
+
+    plain, executed_plain = dart_episode(0, None)
+    assert plain.info.source == "sim"
+    np.testing.assert_array_equal(executed_plain, plain.actions)
+
+
+def test_dart_collection_writes_the_clean_labels_and_off_writes_the_plain_episode(tmp_path):
+    off, on = tmp_path / "off", tmp_path / "on"
+    assert collect(off, "--episodes", "1", "--workers", "1") == 0
+    assert collect(on, "--episodes", "1", "--workers", "1", "--dart-noise", "0.002,0.01") == 0
+    for root, dart in ((off, None), (on, DART)):
+        traj, _ = dart_episode(0, dart)
+        frames = LeRobotDataset(REPO, root=root).hf_dataset.with_format("numpy")[:]
+        np.testing.assert_array_equal(frames["observation.state"], traj.states.astype(np.float32))
+        np.testing.assert_array_equal(frames["action"], traj.actions.astype(np.float32))
+        assert [i.source for i in read_episode_infos(root)] == [traj.info.source]
+
+
+def test_dart_noise_must_be_two_non_negative_stds(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        collect(tmp_path / "ds", "--dart-noise", "0.002,-1")
+    assert "noise std must be finite and >= 0" in capsys.readouterr().err

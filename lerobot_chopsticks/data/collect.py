@@ -6,6 +6,10 @@ Worker processes run whole episodes at simulation speed (seed ``s`` -> ``env.res
 ``--episodes`` successful ones and writes them while the workers go on, so 1 and 2 workers
 give the same dataset. Dropped episodes are counted by reason (timeout, physics_error,
 failed, error, invalid).
+
+``--dart-noise POS_M,OPENING_RAD`` collects DART demonstrations (Laskey et al. 2017): the env
+executes the expert's action plus zero-mean Gaussian noise on the tip position (std per axis, m)
+and the opening (rad), while the dataset records the expert's clean action as the label.
 """
 
 from __future__ import annotations
@@ -26,10 +30,25 @@ from lerobot_chopsticks.data.options import (
     output_error,
     write_mode,
 )
-from lerobot_chopsticks.data.trajectory import EpisodeInfo, RawDataError, Trajectory
+from lerobot_chopsticks.data.trajectory import EpisodeInfo, RawDataError, Trajectory, dart_source
 from lerobot_chopsticks.envs import ChopsticksEnvConfig
+from lerobot_chopsticks.layout import ACTION_DIM, OPENING, POS
 
 PAPER_EPISODES = 500  # successful demonstrations per object (paper, Appendix A)
+# DART noise of seed s comes from default_rng([s, DART_STREAM]): deterministic per episode and
+# independent of the env's and the expert style's streams (default_rng(s)).
+DART_STREAM = 1
+
+
+def dart_noise(text: str) -> tuple[float, float]:
+    """``POS_M,OPENING_RAD`` -> (tip position std per axis in m, opening std in rad)."""
+    try:
+        pos_std, opening_std = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected POS_M,OPENING_RAD (e.g. 0.002,0.01), got {text!r}")
+    if not (0 <= pos_std < np.inf and 0 <= opening_std < np.inf):
+        raise argparse.ArgumentTypeError(f"noise std must be finite and >= 0, got {text!r}")
+    return pos_std, opening_std
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -71,6 +90,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--video", action="store_true", help="add the rendered 'front' camera as a video stream"
     )
+    parser.add_argument(
+        "--dart-noise",
+        type=dart_noise,
+        metavar="POS_M,OPENING_RAD",
+        help="DART: execute the expert's action plus Gaussian noise of these stds (tip position per "
+        "axis in m, opening in rad) and record the clean action (default: off)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_output_arguments(parser)
 
@@ -87,11 +113,11 @@ class EnvSetupError(RuntimeError):
     """A worker could not build its env: every episode would fail, so collection stops."""
 
 
-_worker: tuple | None = None  # (env, expert, video) of this worker process
+_worker: tuple | None = None  # (env, expert, video, dart) of this worker process
 _worker_error: str | None = None
 
 
-def _init_worker(gym_kwargs: dict, video: bool) -> None:
+def _init_worker(gym_kwargs: dict, video: bool, dart: tuple[float, float] | None = None) -> None:
     # An exception here would make multiprocessing respawn the worker forever; run_episode reports it.
     global _worker, _worker_error
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's: it stops the pool
@@ -102,7 +128,7 @@ def _init_worker(gym_kwargs: dict, video: bool) -> None:
         from lerobot_chopsticks.sim.expert import ScriptedExpert
 
         env = ChopsticksEnv(**gym_kwargs)
-        _worker = (env, ScriptedExpert(env.task), video)
+        _worker = (env, ScriptedExpert(env.task), video, dart)
     except Exception as err:
         _worker_error = f"{type(err).__name__}: {err}"
 
@@ -112,14 +138,21 @@ def run_episode(seed: int) -> EpisodeResult:
     if _worker_error is not None:
         raise EnvSetupError(f"the simulation could not start: {_worker_error}")
     try:
-        return _episode(*_worker, seed)
+        env, expert, video, dart = _worker
+        return _episode(env, expert, video, seed, dart)
     except Exception as err:  # a crashing episode is dropped and reported, not fatal
         return EpisodeResult(seed, "error", message=f"{type(err).__name__}: {err}")
 
 
-def _episode(env, expert, video: bool, seed: int) -> EpisodeResult:
+def _episode(env, expert, video: bool, seed: int, dart: tuple[float, float] | None = None) -> EpisodeResult:
+    """One episode; with ``dart`` (stds of the tip position, m, and opening, rad) the env executes
+    the expert's action plus that noise and the clean action is recorded."""
     obs, info = env.reset(seed=seed)
     expert.reset(seed)
+    if dart is not None:
+        noise_std = np.zeros(ACTION_DIM)
+        noise_std[POS], noise_std[OPENING] = dart
+        noise_rng = np.random.default_rng([seed, DART_STREAM])
     states, actions, images = [], [], []
     while True:
         state = obs["agent_pos"]
@@ -128,6 +161,8 @@ def _episode(env, expert, video: bool, seed: int) -> EpisodeResult:
         actions.append(action)
         if video:
             images.append(env.render())
+        if dart is not None:
+            action = action + noise_rng.normal(0.0, 1.0, ACTION_DIM) * noise_std
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             break
@@ -142,7 +177,7 @@ def _episode(env, expert, video: bool, seed: int) -> EpisodeResult:
         seed=seed,
         success=True,
         model_error_seed=int(info["model_error_seed"]),
-        source="sim",
+        source="sim" if dart is None else dart_source(*dart),
     )
     return EpisodeResult(
         seed,
@@ -153,7 +188,13 @@ def _episode(env, expert, video: bool, seed: int) -> EpisodeResult:
     )
 
 
-def simulate(seeds: range, workers: int, gym_kwargs: dict, video: bool = False) -> Iterator[EpisodeResult]:
+def simulate(
+    seeds: range,
+    workers: int,
+    gym_kwargs: dict,
+    video: bool = False,
+    dart: tuple[float, float] | None = None,
+) -> Iterator[EpisodeResult]:
     """Results of ``run_episode`` for ``seeds``, in seed order, from ``workers`` processes.
 
     At most 2 episodes per worker are in flight, so the workers never run far ahead of the
@@ -165,7 +206,7 @@ def simulate(seeds: range, workers: int, gym_kwargs: dict, video: bool = False) 
     # LeRobot and torch) once; the sim itself is imported per worker, after MUJOCO_GL is set.
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload([__name__])
-    with context.Pool(workers, initializer=_init_worker, initargs=(gym_kwargs, video)) as pool:
+    with context.Pool(workers, initializer=_init_worker, initargs=(gym_kwargs, video, dart)) as pool:
         pending: deque = deque()
         seed_iter = iter(seeds)
         while True:
@@ -253,7 +294,7 @@ def run(args: argparse.Namespace) -> int:
         bar.set_postfix(success=f"{successes / attempts:.0%}", dropped=sum(dropped.values()), refresh=False)
 
     seeds = range(seed_start, seed_start + max_attempts)
-    results = simulate(seeds, args.workers, env_config.gym_kwargs, args.video)
+    results = simulate(seeds, args.workers, env_config.gym_kwargs, args.video, args.dart_noise)
     trajectories = successful_trajectories(results, args.episodes, dropped, on_result)
     summary = error = None
     try:

@@ -41,7 +41,17 @@ class EpisodeInfo:
     seed: int = -1  # env reset seed; -1 = unknown (recorded elsewhere)
     success: bool = True
     model_error_seed: int = -1  # which simulated "physical robot"; -1 = unknown / real robot
-    source: str = ""  # raw file, or "sim"
+    source: str = ""  # raw file, "sim", dart_source(...) or dagger_source(...)
+
+
+def dart_source(pos_std: float, opening_std: float) -> str:
+    """``source`` of a DART episode: the executed action carried this noise, the label did not."""
+    return f"sim_dart:pos={pos_std:g},opening={opening_std:g}"
+
+
+def dagger_source(round_index: int) -> str:
+    """``source`` of a DAgger episode: a rollout of the agent of round ``round_index - 1``."""
+    return f"sim_dagger:round={round_index}"
 
 
 @dataclass
