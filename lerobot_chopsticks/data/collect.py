@@ -45,7 +45,9 @@ def dart_noise(text: str) -> tuple[float, float]:
     try:
         pos_std, opening_std = (float(v) for v in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected POS_M,OPENING_RAD (e.g. 0.002,0.01), got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected POS_M,OPENING_RAD (e.g. 0.002,0.01), got {text!r}"
+        ) from None
     if not (0 <= pos_std < np.inf and 0 <= opening_std < np.inf):
         raise argparse.ArgumentTypeError(f"noise std must be finite and >= 0, got {text!r}")
     return pos_std, opening_std
