@@ -24,6 +24,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "add observation.environment_state to an older or lerobot-record dataset",
     ),
     "reproduce": ("lerobot_chopsticks.reproduce.pipeline", "reproduce the paper's Table I and figures"),
+    "dagger": (
+        "lerobot_chopsticks.reproduce.dagger",
+        "DAgger: train, roll out, relabel with the expert, aggregate, retrain",
+    ),
     "info": ("lerobot_chopsticks.info", "print the types this plugin registers with LeRobot"),
 }
 

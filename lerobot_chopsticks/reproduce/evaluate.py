@@ -73,6 +73,37 @@ def load_policy(env_cfg, policy_path: Path | None) -> tuple:
     return policy_cfg, policy, preprocessor, postprocessor
 
 
+def run_eval_policy(
+    env_cfg, policy_path: Path | None, episodes: int, start_seed: int, batch_size: int
+) -> dict:
+    """LeRobot's ``eval_policy`` (with the episode data) of ``load_policy(env_cfg, policy_path)``
+    on ``episodes`` envs of ``env_cfg`` seeded ``start_seed, start_seed + 1, ...``."""
+    import torch
+    from lerobot.envs import make_env, make_env_pre_post_processors
+    from lerobot.scripts.lerobot_eval import eval_policy
+
+    torch.set_num_threads(1)  # one process per core; tiny networks gain nothing from threads
+    envs = make_env(env_cfg, n_envs=min(batch_size, episodes), use_async_envs=False)
+    vec_env = next(iter(next(iter(envs.values())).values()))
+    try:
+        policy_cfg, policy, preprocessor, postprocessor = load_policy(env_cfg, policy_path)
+        env_pre, env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
+        with torch.no_grad():
+            return eval_policy(
+                vec_env,
+                policy,
+                env_pre,
+                env_post,
+                preprocessor,
+                postprocessor,
+                n_episodes=episodes,
+                start_seed=start_seed,
+                return_episode_data=True,
+            )
+    finally:
+        vec_env.close()
+
+
 def evaluate_policy(
     task: str,
     policy_path: Path | None,
@@ -83,37 +114,15 @@ def evaluate_policy(
 ) -> EvalResult:
     """Run a trained policy (``policy_path``: a ``pretrained_model`` folder) or, for ``None``,
     the scripted expert (mean style) for ``trials`` grid placements of ``task``."""
-    import torch
-    from lerobot.envs import make_env, make_env_pre_post_processors
-    from lerobot.scripts.lerobot_eval import eval_policy
     from lerobot.utils.constants import OBS_STATE
 
     from lerobot_chopsticks.envs import ChopsticksEnvConfig
     from lerobot_chopsticks.sim.scene import build_model, plate_from_model
 
-    torch.set_num_threads(1)  # one process per core; tiny networks gain nothing from threads
     env_cfg = ChopsticksEnvConfig(
         task=task, placement="grid", episode_length=episode_length, model_error=model_error
     )
-    envs = make_env(env_cfg, n_envs=min(batch_size, trials), use_async_envs=False)
-    vec_env = next(iter(next(iter(envs.values())).values()))
-    try:
-        policy_cfg, policy, preprocessor, postprocessor = load_policy(env_cfg, policy_path)
-        env_pre, env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
-        with torch.no_grad():
-            info = eval_policy(
-                vec_env,
-                policy,
-                env_pre,
-                env_post,
-                preprocessor,
-                postprocessor,
-                n_episodes=trials,
-                start_seed=EVAL_START_SEED,
-                return_episode_data=True,
-            )
-    finally:
-        vec_env.close()
+    info = run_eval_policy(env_cfg, policy_path, trials, EVAL_START_SEED, batch_size)
     plate = plate_from_model(build_model(task))
     per_episode = info["per_episode"]
     seeds = [int(ep["seed"]) for ep in per_episode]

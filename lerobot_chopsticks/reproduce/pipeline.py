@@ -129,29 +129,40 @@ def collect(out: Path, obj: str, scale: Scale, workers: int) -> dict:
     return {"demos": scale.demos}
 
 
-def train_args(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> list[str]:
-    """The ``lerobot-train`` arguments of one agent: its config file, the dataset and the sizes.
+def lerobot_train_args(
+    config_path: Path, dataset_root: Path, repo_id: str, output_dir: Path, job_name: str, steps: int
+) -> list[str]:
+    """The ``lerobot-train`` arguments of one training: a config file, the dataset and the sizes.
 
-    Networks train for ``scale.bc_steps``; a k-NN's training is indexing, one epoch. The loader
-    runs in the training process (``num_workers=0``): two trainings already share the two cores.
+    Networks train for ``steps``; a k-NN's training is indexing, one epoch. The loader runs in
+    the training process (``num_workers=0``): two trainings already share the two cores.
     """
-    config_path = configs / f"{agent}.json"
     config = json.loads(config_path.read_text())
     if config["policy"]["type"] == "knn":
-        frames = json.loads((dataset_dir(out, obj) / "meta" / "info.json").read_text())["total_frames"]
+        frames = json.loads((dataset_root / "meta" / "info.json").read_text())["total_frames"]
         steps = -(-frames // config["batch_size"])
-    else:
-        steps = scale.bc_steps
     return [
         f"--config_path={config_path}",
-        f"--dataset.repo_id=local/chopsticks_{obj}",
-        f"--dataset.root={dataset_dir(out, obj)}",
-        f"--output_dir={policy_dir(out, agent, obj)}",
-        f"--job_name={agent}_{obj}",
+        f"--dataset.repo_id={repo_id}",
+        f"--dataset.root={dataset_root}",
+        f"--output_dir={output_dir}",
+        f"--job_name={job_name}",
         f"--steps={steps}",
         "--num_workers=0",
         "--save_checkpoint=true",
     ]
+
+
+def train_args(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> list[str]:
+    """The ``lerobot-train`` arguments of one agent of Table I on one object."""
+    return lerobot_train_args(
+        configs / f"{agent}.json",
+        dataset_dir(out, obj),
+        f"local/chopsticks_{obj}",
+        policy_dir(out, agent, obj),
+        f"{agent}_{obj}",
+        scale.bc_steps,
+    )
 
 
 @contextmanager
@@ -176,12 +187,17 @@ def _output_to(log: Path):
 
 
 def train(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> dict:
-    """``lerobot-train`` itself (its ``main``), run in this worker process so that the imports
-    are paid once per worker, not once per agent; its log goes to ``logs/``."""
-    from lerobot.scripts import lerobot_train
-
+    """Train one agent of Table I; its log goes to ``logs/``."""
     args = train_args(out, agent, obj, scale, configs)
     log = out / "logs" / f"train_{agent}_{obj}.log"
+    return run_lerobot_train(args, log, pretrained_path(out, agent, obj))
+
+
+def run_lerobot_train(args: list[str], log: Path, checkpoint: Path) -> dict:
+    """``lerobot-train`` itself (its ``main``), run in this worker process so that the imports
+    are paid once per worker, not once per training; raises unless it wrote ``checkpoint``."""
+    from lerobot.scripts import lerobot_train
+
     argv = sys.argv
     try:
         with _output_to(log):
@@ -190,8 +206,8 @@ def train(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> dict:
             lerobot_train.main()
     finally:
         sys.argv = argv
-    if not pretrained_path(out, agent, obj).is_dir():
-        raise RuntimeError(f"lerobot-train of {agent} on {obj} wrote no checkpoint; see {log}")
+    if not checkpoint.is_dir():
+        raise RuntimeError(f"lerobot-train wrote no checkpoint {checkpoint}; see {log}")
     return {"command": "lerobot-train " + " ".join(args)}
 
 
