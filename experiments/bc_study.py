@@ -29,6 +29,7 @@ from torch.nn.functional import normalize
 from lerobot_chopsticks.frames import action_from_object_frame, action_to_object_frame, state_to_object_frame
 from lerobot_chopsticks.layout import OBJECT, OPENING, POS, QUAT
 from lerobot_chopsticks.noise import inject_state_noise
+from lerobot_chopsticks.policies.mlp import build_mlp
 from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import BCSettings
 from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import (
     MIN_STD,
@@ -104,6 +105,7 @@ def train(
     weights: np.ndarray | None = None,
     residual: bool = False,
     noise_scale: str = "std",
+    cosine: bool = False,
 ) -> BCNetwork:
     """The project's BC network trained on (states, actions) with its own loss and noise."""
     torch.manual_seed(seed)
@@ -116,6 +118,7 @@ def train(
     # (the paper's words), or 1 ("sigma = eta also achieves comparable performance").
     sigma_hat = {"std": std, "var": std.square(), "unit": torch.ones_like(std)}[noise_scale]
     opt = torch.optim.Adam(net.parameters(), lr=lr)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps) if cosine else None
     gen = torch.Generator().manual_seed(seed)
     probs = None if weights is None else torch.as_tensor(weights / weights.sum(), dtype=torch.float64)
     net.train()
@@ -133,6 +136,8 @@ def train(
         opt.zero_grad()
         loss.backward()
         opt.step()
+        if schedule is not None:
+            schedule.step()
     net.eval()
     return net
 
@@ -207,12 +212,127 @@ def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def summarise(episodes: list[Episode]) -> dict:
-    k = sum(e.success for e in episodes)
-    return {
-        "success": f"{k}/{len(episodes)}",
-        "rate": 100.0 * k / len(episodes),
-        "ci95": wilson(k, len(episodes)),
-    }
+    return summarise_bools([e.success for e in episodes])
+
+
+def summarise_bools(successes: list[bool]) -> dict:
+    k, n = sum(successes), len(successes)
+    return {"success": f"{k}/{n}", "rate": 100.0 * k / n, "ci95": wilson(k, n)}
+
+
+# ----------------------------------------------------------------------------- privileged BC
+PHASES = ("approach", "descend", "close", "lift")
+
+
+def demo_phases(root: Path, demos: Demos, task: str) -> np.ndarray:
+    """The phase of each demonstration frame, replayed by the expert with the episode's own style."""
+    import pyarrow.parquet as pq
+
+    from lerobot_chopsticks.sim.expert import ScriptedExpert
+
+    table = pq.read_table(
+        sorted((root / "meta" / "episodes").rglob("*.parquet")), columns=["episode_index", "seed"]
+    )
+    seed_of = dict(
+        zip(table.column("episode_index").to_pylist(), table.column("seed").to_pylist(), strict=True)
+    )
+    expert, last, phases = ScriptedExpert(task), None, []
+    for state, episode in zip(demos.states, demos.episode, strict=True):
+        if episode != last:
+            expert.reset(seed_of[int(episode)])
+            last = episode
+        expert.act(state)
+        phases.append(PHASES.index(expert.phase))
+    return np.array(phases)
+
+
+class PhaseBC(torch.nn.Module):
+    """BC given the expert's phase (one-hot) beside the 11-D state: what the state hides of it."""
+
+    def __init__(self, base: BCNetwork):
+        super().__init__()
+        self.base = base
+        self.base.mlp = build_mlp(len(base.state_mean) + len(PHASES), 8, [64, 32])
+
+    def forward(self, state: Tensor, phase: Tensor) -> Tensor:
+        b = self.base
+        scale = torch.where(b.state_std > MIN_STD, b.state_std, torch.ones_like(b.state_std))
+        x = torch.cat(
+            [(state - b.state_mean) / scale, torch.nn.functional.one_hot(phase, len(PHASES)).float()], -1
+        )
+        out = b.mlp(x)
+        return torch.cat(
+            [out[:, POS], normalize(out[:, QUAT], dim=-1), out[:, OPENING : OPENING + 1]], dim=-1
+        )
+
+
+def train_privileged(
+    states, actions, phases, settings: BCSettings, frame: str, steps: int, seed: int
+) -> PhaseBC:
+    torch.manual_seed(seed)
+    s, a = to_frame(states, actions, frame)
+    net = PhaseBC(BCNetwork(settings.hidden_dims))
+    net.base.set_state_stats({"mean": s.mean(0).numpy(), "std": s.std(0).numpy()})
+    ph = torch.as_tensor(phases)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    gen = torch.Generator().manual_seed(seed)
+    for _ in range(steps):
+        idx = torch.randint(len(s), (256,), generator=gen)
+        loss, _ = pose_loss(
+            net(s[idx], ph[idx]),
+            a[idx],
+            settings.position_weight,
+            settings.rotation_weight,
+            settings.opening_weight,
+        )
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    return net.eval()
+
+
+def privileged_rollout(env, net: PhaseBC, frame: str, task: str, seed: int) -> bool:
+    """An episode of the privileged agent, the mean-style expert in shadow telling it the phase."""
+    from lerobot_chopsticks.sim.expert import ScriptedExpert
+
+    expert = ScriptedExpert(task, seed=None)
+    obs, _ = env.reset(seed=seed)
+    while True:
+        state = obs["agent_pos"]
+        expert.act(state)
+        with torch.no_grad():
+            s, _ = to_frame(state[None], None, frame)
+            out = net(s, torch.tensor([PHASES.index(expert.phase)]))
+            if frame == "object":
+                out = action_from_object_frame(out, torch.as_tensor(state[None, OBJECT], dtype=torch.float32))
+        obs, _, terminated, truncated, info = env.step(out.numpy()[0].astype(np.float64))
+        if terminated or truncated:
+            return bool(info["is_success"])
+
+
+# ----------------------------------------------------------------------------- takeover
+TAKEOVER_POINTS = ("start", "approach+50", "descend", "close", "lift+5", "expert")
+
+
+def takeover(env, policy, task: str, seed: int, when: str) -> bool:
+    """The mean-style expert drives until ``when`` (its phase entered, or N steps into it), the
+    policy from there on; ``start`` is the policy alone, ``expert`` the expert alone."""
+    from lerobot_chopsticks.sim.expert import ScriptedExpert
+
+    expert = ScriptedExpert(task, seed=None)
+    obs, _ = env.reset(seed=seed)
+    phase, _, after = when.partition("+")
+    wait = int(after or 0)
+    expert_drives, steps_in_phase = when != "start", 0
+    while True:
+        state = obs["agent_pos"]
+        label = expert.act(state)
+        if expert_drives and when != "expert" and expert.phase == phase:
+            steps_in_phase += 1
+            expert_drives = steps_in_phase <= wait
+        obs, _, terminated, truncated, info = env.step(label if expert_drives else policy(state)[0])
+        if terminated or truncated:
+            return bool(info["is_success"])
 
 
 # ----------------------------------------------------------------------------- noisy demonstrations
@@ -334,7 +454,9 @@ def settings_from(args) -> BCSettings:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("mode", choices=["open-loop", "rollouts", "dagger", "noisy-demos"])
+    p.add_argument(
+        "mode", choices=["open-loop", "rollouts", "dagger", "noisy-demos", "takeover", "privileged"]
+    )
     p.add_argument("--data", type=Path, required=True, help="a collected dataset root (one object)")
     p.add_argument("--task", default="cube")
     p.add_argument("--demos", type=int, default=None, help="first N demonstrations (default all)")
@@ -351,8 +473,10 @@ def main() -> None:
     p.add_argument("--round-episodes", type=int, default=50, help="DAgger rollouts per round")
     p.add_argument("--no-model-error", action="store_true")
     p.add_argument("--residual", action="store_true", help="skip connection: target = state pose + MLP")
+    p.add_argument("--cosine", action="store_true", help="cosine-annealed learning rate to 0")
     p.add_argument("--noise-scale", choices=["std", "var", "unit"], default="std", help="sigma_hat")
     p.add_argument("--save", type=Path, default=None, help="save the (last) network's state_dict here")
+    p.add_argument("--load", type=Path, default=None, help="takeover: a network saved with --save")
     p.add_argument("--out", type=Path, default=None, help="JSON output")
     p.add_argument("--pos-noise", type=float, default=0.003, help="noisy-demos: m")
     p.add_argument("--open-noise", type=float, default=0.015, help="noisy-demos: rad")
@@ -374,7 +498,14 @@ def main() -> None:
     if args.mode == "open-loop":
         held = demos.episode >= int(0.9 * n_eps)
         net = train(
-            demos.states[~held], demos.actions[~held], settings, args.frame, args.steps, seed=args.seed
+            demos.states[~held],
+            demos.actions[~held],
+            settings,
+            args.frame,
+            args.steps,
+            seed=args.seed,
+            residual=args.residual,
+            cosine=args.cosine,
         )
         phases = phase_of_demos(
             Demos(demos.states[held], demos.actions[held], demos.episode[held]), args.task
@@ -388,6 +519,32 @@ def main() -> None:
         result["train"] = open_loop_errors(
             Learner(net, args.frame), demos.states[~held], demos.actions[~held], phases_train
         )
+    elif args.mode == "privileged":
+        from lerobot_chopsticks.sim.env import ChopsticksEnv
+
+        phases = demo_phases(args.data, demos, args.task)
+        result["demo_phase_fractions"] = {p: float(np.mean(phases == i)) for i, p in enumerate(PHASES)}
+        net = train_privileged(
+            demos.states, demos.actions, phases, settings, args.frame, args.steps, args.seed
+        )
+        env = ChopsticksEnv(args.task, placement="random", **env_kw)
+        seeds = range(VALIDATION_START_SEED, VALIDATION_START_SEED + args.episodes)
+        result["validation"] = summarise_bools(
+            [privileged_rollout(env, net, args.frame, args.task, s) for s in seeds]
+        )
+    elif args.mode == "takeover":
+        from lerobot_chopsticks.sim.env import ChopsticksEnv
+
+        net = (ResidualBCNetwork if args.residual else BCNetwork)(settings.hidden_dims)
+        net.load_state_dict(torch.load(args.load))
+        net.eval()
+        env = ChopsticksEnv(args.task, placement="random", **env_kw)
+        learner = Learner(net, args.frame)
+        seeds = range(VALIDATION_START_SEED, VALIDATION_START_SEED + args.episodes)
+        result["takeover"] = {
+            when: summarise_bools([takeover(env, learner, args.task, s, when) for s in seeds])
+            for when in TAKEOVER_POINTS
+        }
     elif args.mode == "rollouts":
         net = train(
             demos.states,
@@ -398,6 +555,7 @@ def main() -> None:
             seed=args.seed,
             residual=args.residual,
             noise_scale=args.noise_scale,
+            cosine=args.cosine,
         )
         if args.save:
             torch.save(net.state_dict(), args.save)
@@ -420,6 +578,7 @@ def main() -> None:
                 seed=args.seed,
                 residual=args.residual,
                 noise_scale=args.noise_scale,
+                cosine=args.cosine,
             )
             if args.save:
                 torch.save(net.state_dict(), args.save.with_name(f"{args.save.stem}_round{r}.pt"))
