@@ -314,9 +314,11 @@ def privileged_rollout(env, net: PhaseBC, frame: str, task: str, seed: int) -> b
 TAKEOVER_POINTS = ("start", "approach+50", "descend", "close", "lift+5", "expert")
 
 
-def takeover(env, policy, task: str, seed: int, when: str) -> bool:
+def takeover(env, policy, task: str, seed: int, when: str, trace: list | None = None) -> bool:
     """The mean-style expert drives until ``when`` (its phase entered, or N steps into it), the
-    policy from there on; ``start`` is the policy alone, ``expert`` the expert alone."""
+    policy from there on; ``start`` is the policy alone, ``expert`` the expert alone. ``trace``
+    gets one row per policy step: tip above the object (mm), state / commanded / expert opening
+    (mrad), the expert's phase."""
     from lerobot_chopsticks.sim.expert import ScriptedExpert
 
     expert = ScriptedExpert(task, seed=None)
@@ -330,7 +332,18 @@ def takeover(env, policy, task: str, seed: int, when: str) -> bool:
         if expert_drives and when != "expert" and expert.phase == phase:
             steps_in_phase += 1
             expert_drives = steps_in_phase <= wait
-        obs, _, terminated, truncated, info = env.step(label if expert_drives else policy(state)[0])
+        action = label if expert_drives else policy(state)[0]
+        if trace is not None and not expert_drives:
+            trace.append(
+                {
+                    "tip_above_object_mm": round(1000 * float(state[2] - state[OBJECT][2]), 1),
+                    "opening_mrad": round(1000 * float(state[OPENING]), 1),
+                    "commanded_mrad": round(1000 * float(action[OPENING]), 1),
+                    "expert_mrad": round(1000 * float(label[OPENING]), 1),
+                    "expert_phase": expert.phase,
+                }
+            )
+        obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             return bool(info["is_success"])
 
@@ -545,6 +558,9 @@ def main() -> None:
             when: summarise_bools([takeover(env, learner, args.task, s, when) for s in seeds])
             for when in TAKEOVER_POINTS
         }
+        trace: list = []  # the first placement, handed over at the start of the descent
+        takeover(env, learner, args.task, seeds[0], "descend", trace)
+        result["trace_first_placement_from_descent"] = trace[:200]
     elif args.mode == "rollouts":
         net = train(
             demos.states,
