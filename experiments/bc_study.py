@@ -34,7 +34,7 @@ from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import BCSettin
 from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import (
     MIN_STD,
     BCNetwork,
-    noise_dims_mask,
+    noise_scales,
     pose_loss,
 )
 
@@ -79,20 +79,6 @@ def to_frame(states: np.ndarray, actions: np.ndarray | None, frame: str):
     return s, a
 
 
-class ResidualBCNetwork(BCNetwork):
-    """The BC network with a skip connection on the pose: target position and quaternion = the
-    state's + MLP output (renormalised); the opening stays absolute. Same inputs, outputs, loss
-    and noise; only the parametrisation."""
-
-    def forward(self, state: Tensor) -> Tensor:
-        scale = torch.where(self.state_std > MIN_STD, self.state_std, torch.ones_like(self.state_std))
-        out = self.mlp((state - self.state_mean) / scale)
-        pos = state[:, POS] + 0.01 * out[:, POS]  # metres: the MLP's unit output is 1 cm
-        quat = normalize(state[:, QUAT] + 0.1 * out[:, QUAT], dim=-1)
-        opening = out[:, OPENING : OPENING + 1]  # absolute: a residual would copy the opening
-        return torch.cat([pos, quat, opening], dim=-1)
-
-
 def train(
     states: np.ndarray,
     actions: np.ndarray,
@@ -103,17 +89,16 @@ def train(
     seed: int = 1000,
     lr: float = 1e-3,
     weights: np.ndarray | None = None,
-    residual: bool = False,
     noise_scale: str = "std",
     cosine: bool = False,
 ) -> BCNetwork:
     """The project's BC network trained on (states, actions) with its own loss and noise."""
     torch.manual_seed(seed)
     s, a = to_frame(states, actions, frame)
-    net = (ResidualBCNetwork if residual else BCNetwork)(settings.hidden_dims)
+    net = BCNetwork(settings.hidden_dims, settings.residual_pose)
     std, mean = s.std(0), s.mean(0)
     net.set_state_stats({"mean": mean.numpy(), "std": std.numpy()})
-    dims = noise_dims_mask(settings.noise_dims)
+    dims = noise_scales(settings)
     # sigma_hat of the paper's noise: the std per dimension (the project's reading), the variance
     # (the paper's words), or 1 ("sigma = eta also achieves comparable performance").
     sigma_hat = {"std": std, "var": std.square(), "unit": torch.ones_like(std)}[noise_scale]
@@ -462,6 +447,8 @@ def settings_from(args) -> BCSettings:
     if args.noise_dims:
         s.noise_dims = args.noise_dims.split(",")
     s.noise_fraction = args.noise_fraction
+    s.residual_pose = args.residual
+    s.opening_noise_eta = args.opening_eta
     return s
 
 
@@ -485,7 +472,8 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=4, help="DAgger rounds")
     p.add_argument("--round-episodes", type=int, default=50, help="DAgger rollouts per round")
     p.add_argument("--no-model-error", action="store_true")
-    p.add_argument("--residual", action="store_true", help="skip connection: target = state pose + MLP")
+    p.add_argument("--residual", action="store_true", help="BCSettings.residual_pose")
+    p.add_argument("--opening-eta", type=float, default=None, help="BCSettings.opening_noise_eta")
     p.add_argument("--cosine", action="store_true", help="cosine-annealed learning rate to 0")
     p.add_argument("--noise-scale", choices=["std", "var", "unit"], default="std", help="sigma_hat")
     p.add_argument("--save", type=Path, default=None, help="save the (last) network's state_dict here")
@@ -517,7 +505,6 @@ def main() -> None:
             args.frame,
             args.steps,
             seed=args.seed,
-            residual=args.residual,
             cosine=args.cosine,
         )
         phases = phase_of_demos(
@@ -548,7 +535,7 @@ def main() -> None:
     elif args.mode == "takeover":
         from lerobot_chopsticks.sim.env import ChopsticksEnv
 
-        net = (ResidualBCNetwork if args.residual else BCNetwork)(settings.hidden_dims)
+        net = BCNetwork(settings.hidden_dims, settings.residual_pose)
         net.load_state_dict(torch.load(args.load))
         net.eval()
         env = ChopsticksEnv(args.task, placement="random", **env_kw)
@@ -569,7 +556,6 @@ def main() -> None:
             args.frame,
             args.steps,
             seed=args.seed,
-            residual=args.residual,
             noise_scale=args.noise_scale,
             cosine=args.cosine,
         )
@@ -592,7 +578,6 @@ def main() -> None:
                 args.frame,
                 args.steps,
                 seed=args.seed,
-                residual=args.residual,
                 noise_scale=args.noise_scale,
                 cosine=args.cosine,
             )

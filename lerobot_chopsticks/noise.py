@@ -23,8 +23,8 @@ def inject_state_noise(
 
     ``mask`` (B,) marks the ``round(fraction * B)`` samples, drawn without replacement, whose
     state got noise. ``sigma_hat`` (D,) is the per-dimension spread of the training states and
-    ``eta * sigma_hat`` the noise's standard deviation; ``dims`` (D,) bool restricts the noise
-    to some dimensions (default: all). The input is not modified.
+    ``eta * sigma_hat`` the noise's standard deviation; ``dims`` (D,), bool or float, multiplies
+    it per dimension (False / 0: no noise there; default: all 1). The input is not modified.
     """
     if not 0.0 <= fraction <= 1.0:
         raise ValueError(f"noise fraction must be in [0, 1], got {fraction}")

@@ -87,6 +87,46 @@ def test_noise_dims_restricts_the_noise():
     assert [name for name, c in zip(STATE_NAMES, changed, strict=True) if c] == names
 
 
+def test_opening_noise_eta_sets_the_openings_own_scale():
+    eta, opening_eta = 0.1, 1.0
+    policy = policy_with_stats(noise_eta=eta, noise_fraction=1.0, opening_noise_eta=opening_eta)
+    policy.train()
+    deltas = torch.cat(
+        [
+            network_inputs(policy, random_batch(1000, seed))[0] - random_batch(1000, seed)[OBS_STATE]
+            for seed in range(5)
+        ]
+    )
+    expected = eta * SIGMA_HAT
+    expected[OPENING] = opening_eta * SIGMA_HAT[OPENING]
+    torch.testing.assert_close(deltas.std(dim=0), expected, rtol=0.06, atol=0.0)
+
+
+def test_opening_noise_eta_needs_noise():
+    with pytest.raises(ValueError, match="opening_noise_eta"):
+        NoiseBCConfig(opening_noise_eta=1.0)
+
+
+@pytest.mark.parametrize("residual", [False, True])
+def test_residual_pose_adds_the_mlp_to_the_states_pose_but_not_to_the_opening(residual):
+    policy = policy_with_stats(residual_pose=residual)
+    last = policy.network.mlp[-1]
+    torch.nn.init.zeros_(last.weight)
+    with torch.no_grad():
+        last.bias.copy_(torch.tensor([0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.3]))
+    state = random_batch(8)[OBS_STATE]
+    out = policy.network(state)
+    if residual:  # the state's pose moved by the MLP's output times the residual scales
+        torch.testing.assert_close(out[:, 0], state[:, 0] + 0.005)
+        torch.testing.assert_close(out[:, 1:3], state[:, 1:3])
+        quat = state[:, 3:7] + torch.tensor([0.1, 0.0, 0.0, 0.0])
+        torch.testing.assert_close(out[:, 3:7], torch.nn.functional.normalize(quat, dim=-1))
+    else:
+        torch.testing.assert_close(out[:, :3], torch.tensor([0.5, 0.0, 0.0]).expand(8, 3))
+        torch.testing.assert_close(out[:, 3:7], torch.tensor([1.0, 0.0, 0.0, 0.0]).expand(8, 4))
+    torch.testing.assert_close(out[:, OPENING], torch.full((8,), 0.3))  # absolute either way
+
+
 def test_eta_zero_is_plain_bc():
     policy = policy_with_stats(noise_eta=0.0, noise_fraction=0.2)
     batch = random_batch(256)

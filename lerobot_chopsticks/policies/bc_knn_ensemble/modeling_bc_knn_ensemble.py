@@ -37,7 +37,7 @@ from lerobot_chopsticks.policies.knn.modeling_knn import (
 from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import (
     BCNetwork,
     bc_loss,
-    noise_dims_mask,
+    noise_scales,
 )
 
 logger = logging.getLogger(__name__)
@@ -55,8 +55,8 @@ class BCKnnEnsemblePolicy(PreTrainedPolicy):
         """``dataset_meta`` (given by ``make_policy`` in training) provides the BC's state statistics."""
         super().__init__(config)
         config.validate_features()
-        self.network = BCNetwork(config.bc.hidden_dims)
-        self.register_buffer("noise_dims", noise_dims_mask(config.bc.noise_dims), persistent=False)
+        self.network = BCNetwork(config.bc.hidden_dims, config.bc.residual_pose)
+        self.register_buffer("noise_scales", noise_scales(config.bc), persistent=False)
         self.index = KnnIndex(config.knn)
         self.register_buffer("calibrated_alpha", torch.tensor(float("nan"), dtype=torch.float64))
         self.history = StateHistory(config.knn.n_history)
@@ -113,7 +113,9 @@ class BCKnnEnsemblePolicy(PreTrainedPolicy):
         state, action = batch[OBS_STATE], batch[ACTION]
         if self.training:
             self.index.add(state, action, batch[FRAME_INDEX_KEY], batch[EPISODE_INDEX_KEY])
-        return bc_loss(self.network, self.config.bc, self.noise_dims, state, action, add_noise=self.training)
+        return bc_loss(
+            self.network, self.config.bc, self.noise_scales, state, action, add_noise=self.training
+        )
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:

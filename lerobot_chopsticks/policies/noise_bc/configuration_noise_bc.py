@@ -23,7 +23,14 @@ class BCSettings:
     replaced by ``state + eps``, ``eps ~ N(0, diag(noise_eta * sigma_hat))`` (std per dimension,
     ``sigma_hat`` = std of the training states in the policy's frame), labels unchanged;
     ``noise_eta = 0`` is plain BC. ``noise_dims``: names of the state dimensions that get noise
-    (layout.STATE_NAMES; default all).
+    (layout.STATE_NAMES; default all). ``opening_noise_eta``: the opening's own eta (default
+    ``noise_eta``): the demonstrations hold the opening constant until the grasp, so the paper's
+    0.1 of its spread (~3 mrad) is smaller than the drift it has to correct
+    (docs/BC_EXPLORATIONS.md).
+
+    ``residual_pose``: the network outputs the command's difference from the state's pose
+    (position and quaternion; the opening stays absolute, a residual would copy it), so it learns
+    the few-mm lead of the command rather than the identity. Off: the paper's network.
     """
 
     hidden_dims: list[int] = field(default_factory=lambda: [64, 32])
@@ -33,6 +40,8 @@ class BCSettings:
     noise_eta: float = 0.0
     noise_fraction: float = 0.2
     noise_dims: list[str] | None = None
+    opening_noise_eta: float | None = None
+    residual_pose: bool = False
 
     def check_bc_settings(self) -> None:
         if not self.hidden_dims or any(h <= 0 for h in self.hidden_dims):
@@ -49,6 +58,11 @@ class BCSettings:
             raise ValueError(f"noise_eta must be >= 0, got {self.noise_eta}")
         if not 0.0 <= self.noise_fraction <= 1.0:
             raise ValueError(f"noise_fraction must be in [0, 1], got {self.noise_fraction}")
+        if self.opening_noise_eta is not None and (self.opening_noise_eta < 0 or self.noise_eta <= 0):
+            raise ValueError(
+                f"opening_noise_eta must be >= 0 and needs noise_eta > 0, got "
+                f"opening_noise_eta={self.opening_noise_eta}, noise_eta={self.noise_eta}"
+            )
         unknown = sorted(set(self.noise_dims or ()) - set(STATE_NAMES))
         if unknown:
             raise ValueError(f"noise_dims: unknown state dimensions {unknown}; known: {list(STATE_NAMES)}")

@@ -43,18 +43,32 @@ def pose_loss(
     return loss, parts
 
 
-def noise_dims_mask(names: list[str] | None) -> Tensor:
-    """(11,) bool: which state dimensions get noise (None = all)."""
-    if names is None:
-        return torch.ones(STATE_DIM, dtype=torch.bool)
-    return torch.tensor([name in names for name in STATE_NAMES])
+def noise_scales(settings: BCSettings) -> Tensor:
+    """(11,) float: each state dimension's noise std in units of ``noise_eta * sigma_hat``: 0 for
+    the dimensions outside ``noise_dims``, ``opening_noise_eta / noise_eta`` for the opening."""
+    names = settings.noise_dims
+    scales = torch.tensor([float(names is None or name in names) for name in STATE_NAMES])
+    if settings.opening_noise_eta is not None and scales[OPENING] > 0:
+        scales[OPENING] = settings.opening_noise_eta / settings.noise_eta
+    return scales
+
+
+# With ``residual_pose`` the MLP's unit output moves the target this far from the state's pose:
+# a few times the expert's lead (~4 mm) and turn per step, so the last layer starts near zero.
+RESIDUAL_POSITION_SCALE = 0.01  # m
+RESIDUAL_QUAT_SCALE = 0.1
 
 
 class BCNetwork(nn.Module):
-    """State (B, 11) in the policy's frame -> normalised -> MLP -> pose (B, 8) with a unit quaternion."""
+    """State (B, 11) in the policy's frame -> normalised -> MLP -> pose (B, 8) with a unit quaternion.
 
-    def __init__(self, hidden_dims: list[int]):
+    ``residual_pose``: the MLP gives the target's position and quaternion relative to the state's
+    (see :class:`BCSettings`); the opening is always absolute.
+    """
+
+    def __init__(self, hidden_dims: list[int], residual_pose: bool = False):
         super().__init__()
+        self.residual_pose = residual_pose
         # NaN until set from a dataset or loaded from a checkpoint (checked before use).
         self.register_buffer("state_mean", torch.full((STATE_DIM,), float("nan")))
         self.register_buffer("state_std", torch.full((STATE_DIM,), float("nan")))
@@ -83,14 +97,17 @@ class BCNetwork(nn.Module):
     def forward(self, state: Tensor) -> Tensor:
         scale = torch.where(self.state_std > MIN_STD, self.state_std, torch.ones_like(self.state_std))
         out = self.mlp((state - self.state_mean) / scale)
-        quat = normalize(out[:, QUAT], dim=-1)
-        return torch.cat([out[:, POS], quat, out[:, OPENING : OPENING + 1]], dim=-1)
+        position, quat = out[:, POS], out[:, QUAT]
+        if self.residual_pose:
+            position = state[:, POS] + RESIDUAL_POSITION_SCALE * position
+            quat = state[:, QUAT] + RESIDUAL_QUAT_SCALE * quat
+        return torch.cat([position, normalize(quat, dim=-1), out[:, OPENING : OPENING + 1]], dim=-1)
 
 
 def bc_loss(
     network: BCNetwork,
     settings: BCSettings,
-    noise_dims: Tensor,
+    noise_scales: Tensor,
     state: Tensor,
     action: Tensor,
     add_noise: bool,
@@ -99,7 +116,7 @@ def bc_loss(
     network.check_state_stats()
     if add_noise:
         state, _ = inject_state_noise(
-            state, network.state_std, settings.noise_eta, settings.noise_fraction, dims=noise_dims
+            state, network.state_std, settings.noise_eta, settings.noise_fraction, dims=noise_scales
         )
     return pose_loss(
         network(state), action, settings.position_weight, settings.rotation_weight, settings.opening_weight
@@ -116,8 +133,8 @@ class NoiseBCPolicy(PreTrainedPolicy):
         """``dataset_meta`` (given by ``make_policy`` in training) provides the state statistics."""
         super().__init__(config)
         config.validate_features()
-        self.network = BCNetwork(config.hidden_dims)
-        self.register_buffer("noise_dims", noise_dims_mask(config.noise_dims), persistent=False)
+        self.network = BCNetwork(config.hidden_dims, config.residual_pose)
+        self.register_buffer("noise_scales", noise_scales(config), persistent=False)
         if dataset_meta is not None:
             self.network.set_state_stats(frame_state_stats(dataset_meta, config.frame))
 
@@ -132,7 +149,7 @@ class NoiseBCPolicy(PreTrainedPolicy):
         return bc_loss(
             self.network,
             self.config,
-            self.noise_dims,
+            self.noise_scales,
             batch[OBS_STATE],
             batch[ACTION],
             add_noise=self.training,
