@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 from functools import cached_property
 
 import numpy as np
@@ -27,6 +28,7 @@ from lerobot_chopsticks.layout import ACTION_NAMES, STATE_NAMES
 from .config_chopsticks import SCENE_RESET, ChopsticksRobotConfig
 
 logger = logging.getLogger(__name__)
+VIEWER_CLOSE_TIMEOUT_S = 5.0
 
 
 class ChopsticksRobot(NothingToCalibrate, Robot):
@@ -39,6 +41,7 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
         self.steps_per_action = FPS // config.fps
         self.env = None  # ChopsticksEnv while connected
         self._viewer = None  # mujoco.viewer.Handle with --robot.viewer=true
+        self._viewer_thread: threading.Thread | None = None  # the viewer's window and render loop
         self.scene_seed: int | None = None
         self._state: np.ndarray | None = None
         # lerobot-record sizes its image writers by len(robot.cameras).
@@ -90,7 +93,30 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
         """MuJoCo's passive viewer: it shows the simulation's state; the loop keeps stepping it."""
         import mujoco.viewer
 
+        # The handle does not expose the viewer's thread, which must have ended before the
+        # interpreter exits (GLFW segfaults otherwise): find it as the thread the launch started.
+        before = set(threading.enumerate())
         self._viewer = mujoco.viewer.launch_passive(self.env.model, self.env.data)
+        self._viewer_thread = next(
+            (t for t in threading.enumerate() if t not in before and t.daemon), None
+        )
+
+    def _sync_viewer(self) -> None:
+        """Show the new state; once the operator has closed the window, go on without it."""
+        if self._viewer.is_running():
+            self._viewer.sync()
+        else:
+            logger.warning(f"{self}: the viewer window was closed; the robot goes on without it")
+            self._close_viewer()
+
+    def _close_viewer(self) -> None:
+        self._viewer.close()
+        self._viewer = None
+        if self._viewer_thread is not None:
+            self._viewer_thread.join(timeout=VIEWER_CLOSE_TIMEOUT_S)
+            if self._viewer_thread.is_alive():
+                logger.warning(f"{self}: the viewer did not close within {VIEWER_CLOSE_TIMEOUT_S} s")
+            self._viewer_thread = None
 
     def _reset_scene(self, seed: int, options: dict | None = None) -> None:
         obs, info = self.env.reset(seed=seed, options=options)
@@ -124,7 +150,7 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
                 )
         self._state = obs["agent_pos"]
         if self._viewer is not None:
-            self._viewer.sync()
+            self._sync_viewer()
         return dict(zip(ACTION_NAMES, target.tolist(), strict=True))
 
     def _target_from(self, action: RobotAction) -> np.ndarray:
@@ -143,8 +169,7 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
     @check_if_not_connected
     def disconnect(self) -> None:
         if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
+            self._close_viewer()
         self.env.close()
         self.env = None
         logger.info(f"{self} disconnected.")
