@@ -97,9 +97,7 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
         # interpreter exits (GLFW segfaults otherwise): find it as the thread the launch started.
         before = set(threading.enumerate())
         self._viewer = mujoco.viewer.launch_passive(self.env.model, self.env.data)
-        self._viewer_thread = next(
-            (t for t in threading.enumerate() if t not in before and t.daemon), None
-        )
+        self._viewer_thread = next((t for t in threading.enumerate() if t not in before and t.daemon), None)
 
     def _sync_viewer(self) -> None:
         """Show the new state; once the operator has closed the window, go on without it."""

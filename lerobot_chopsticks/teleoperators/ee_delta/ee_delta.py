@@ -79,9 +79,11 @@ class ChopsticksKeyboardTeleop(EEDeltaTeleop):
     name = "chopsticks_keyboard"
 
     def _make_device(self) -> Teleoperator:
-        from lerobot.teleoperators.keyboard import KeyboardEndEffectorTeleop, KeyboardEndEffectorTeleopConfig
+        from lerobot.teleoperators.keyboard import KeyboardEndEffectorTeleopConfig
 
-        return KeyboardEndEffectorTeleop(
+        from .held_keys import HeldKeysKeyboardTeleop  # imports pynput, which opens the display
+
+        return HeldKeysKeyboardTeleop(
             KeyboardEndEffectorTeleopConfig(
                 id=self.id, calibration_dir=self.calibration_dir, use_gripper=True
             )
