@@ -15,12 +15,11 @@ same commands: a difference is a bug in the processors, not in the learning.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
-from bc_study import Demos, Learner, load_demos, open_loop_errors, phase_of_demos
+from bc_study import Demos, Learner, load_demos, open_loop_errors, phase_of_demos, report
 
 
 def main() -> None:
@@ -61,11 +60,7 @@ def main() -> None:
             lambda s: through_eval_path(s), demos.states, demos.actions, phases
         ),
     }
-    text = json.dumps(result, indent=1)
-    print(text)
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text)
+    report(result, args.out)
 
 
 if __name__ == "__main__":

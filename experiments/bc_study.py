@@ -496,17 +496,21 @@ def main() -> None:
     t0 = time.time()
     result: dict = {"args": {k: str(v) for k, v in vars(args).items()}, "settings": asdict(settings)}
 
-    if args.mode == "open-loop":
-        held = demos.episode >= int(0.9 * n_eps)
-        net = train(
-            demos.states[~held],
-            demos.actions[~held],
+    def fit(states: np.ndarray, actions: np.ndarray) -> BCNetwork:
+        return train(
+            states,
+            actions,
             settings,
             args.frame,
             args.steps,
             seed=args.seed,
+            noise_scale=args.noise_scale,
             cosine=args.cosine,
         )
+
+    if args.mode == "open-loop":
+        held = demos.episode >= int(0.9 * n_eps)
+        net = fit(demos.states[~held], demos.actions[~held])
         phases = phase_of_demos(
             Demos(demos.states[held], demos.actions[held], demos.episode[held]), args.task
         )
@@ -549,16 +553,7 @@ def main() -> None:
         takeover(env, learner, args.task, seeds[0], "descend", trace)
         result["trace_first_placement_from_descent"] = trace[:200]
     elif args.mode == "rollouts":
-        net = train(
-            demos.states,
-            demos.actions,
-            settings,
-            args.frame,
-            args.steps,
-            seed=args.seed,
-            noise_scale=args.noise_scale,
-            cosine=args.cosine,
-        )
+        net = fit(demos.states, demos.actions)
         if args.save:
             torch.save(net.state_dict(), args.save)
         eps = evaluate(Learner(net, args.frame), args.task, args.episodes, **env_kw)
@@ -571,16 +566,7 @@ def main() -> None:
         rounds = []
         seed = DAGGER_START_SEED
         for r in range(args.rounds + 1):
-            net = train(
-                states,
-                labels,
-                settings,
-                args.frame,
-                args.steps,
-                seed=args.seed,
-                noise_scale=args.noise_scale,
-                cosine=args.cosine,
-            )
+            net = fit(states, labels)
             if args.save:
                 torch.save(net.state_dict(), args.save.with_name(f"{args.save.stem}_round{r}.pt"))
             learner = Learner(net, args.frame)
@@ -600,11 +586,16 @@ def main() -> None:
                 np.savez(args.save.with_name(f"{args.save.stem}_data.npz"), states=states, actions=labels)
         result["rounds"] = rounds
     result["elapsed_s"] = round(time.time() - t0)
+    report(result, args.out)
+
+
+def report(result: dict, out: Path | None) -> None:
+    """Print the result as JSON and, given ``out``, write it there."""
     text = json.dumps(result, indent=1)
     print(text)
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text)
+    if out:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
 
 
 if __name__ == "__main__":
