@@ -4,6 +4,7 @@ The robot runs in child processes (GLFW and pynput hold the display until the pr
 xdotool types the keys, which pynput reads through the X server like a person's.
 """
 
+import contextlib
 import importlib.util
 import os
 import queue
@@ -178,7 +179,8 @@ def children():
 
 
 # The robot with its viewer, stepped by commands on stdin: "move" lifts the tips 5 cm in 1 s of
-# simulated time; "run" steps until the viewer has gone (at most 10 s), then 10 more steps.
+# simulated time; "run" steps until the viewer has gone (at most 45 s: the viewer thread handles
+# the close at its own pace, slowly on a loaded machine), then 10 more steps.
 VIEWER_CHILD = f"""
 import logging, time
 logging.basicConfig(level=logging.INFO)
@@ -196,9 +198,10 @@ for _ in range(20):
     robot.send_action(target)
 print("moved", robot.env.data.time, flush=True)
 input()
-deadline = time.monotonic() + 10
+deadline = time.monotonic() + 45
 while robot._viewer is not None and time.monotonic() < deadline:
     robot.send_action(target)
+    time.sleep(0.01)  # as a control loop waits for its period; the viewer thread gets the lock
 for _ in range(10):
     robot.send_action(target)
 print("closed", robot._viewer is None, robot.env.data.time, flush=True)
@@ -221,6 +224,13 @@ def test_viewer_shows_the_moving_scene_and_closing_it_leaves_the_robot_running(d
         time.sleep(0.1)
     close_window(display, windows[0])
     child.send("")
+    # The viewer can miss a close message while it is busy (seen on a loaded machine): repeat it,
+    # as an operator clicks again, until the window has gone.
+    deadline = time.monotonic() + 40
+    while viewer_windows(display) and time.monotonic() < deadline:
+        time.sleep(1)
+        with contextlib.suppress(Exception):  # the window may be going away meanwhile
+            close_window(display, windows[0])
     _, gone, closed_at = child.wait_for("closed").split()
     assert gone == "True" and float(closed_at) > moved_at
     assert child.finish() == 0, child.output()
