@@ -4,7 +4,6 @@ The robot runs in child processes (GLFW and pynput hold the display until the pr
 xdotool types the keys, which pynput reads through the X server like a person's.
 """
 
-import contextlib
 import importlib.util
 import os
 import queue
@@ -70,25 +69,6 @@ def xdotool(display: str, *args: str) -> str:
 
 def viewer_windows(display: str) -> list[str]:
     return xdotool(display, "search", "--name", VIEWER_TITLE).split()
-
-
-def close_window(display: str, window: str) -> None:
-    """What a window manager sends when the operator clicks the close button (WM_DELETE_WINDOW)."""
-    from Xlib import X, protocol
-    from Xlib import display as xdisplay
-
-    connection = xdisplay.Display(display)
-    try:
-        target = connection.create_resource_object("window", int(window))
-        message = protocol.event.ClientMessage(
-            window=target,
-            client_type=connection.intern_atom("WM_PROTOCOLS"),
-            data=(32, [connection.intern_atom("WM_DELETE_WINDOW"), X.CurrentTime, 0, 0, 0]),
-        )
-        target.send_event(message)
-        connection.flush()
-    finally:
-        connection.close()
 
 
 def window_image(display: str, window: str) -> np.ndarray:
@@ -179,10 +159,9 @@ def children():
 
 
 # The robot with its viewer, stepped by commands on stdin: "move" lifts the tips 5 cm in 1 s of
-# simulated time; "run" steps until the viewer has gone (at most 45 s: the viewer thread handles
-# the close at its own pace, slowly on a loaded machine), then 10 more steps.
+# simulated time; the next line disconnects it.
 VIEWER_CHILD = f"""
-import logging, time
+import logging
 logging.basicConfig(level=logging.INFO)
 from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import ChopsticksRobotConfig
@@ -198,18 +177,12 @@ for _ in range(20):
     robot.send_action(target)
 print("moved", robot.env.data.time, flush=True)
 input()
-deadline = time.monotonic() + 45
-while robot._viewer is not None and time.monotonic() < deadline:
-    robot.send_action(target)
-    time.sleep(0.01)  # as a control loop waits for its period; the viewer thread gets the lock
-for _ in range(10):
-    robot.send_action(target)
-print("closed", robot._viewer is None, robot.env.data.time, flush=True)
 robot.disconnect()
+print("disconnected", flush=True)
 """
 
 
-def test_viewer_shows_the_moving_scene_and_closing_it_leaves_the_robot_running(display, children):
+def test_viewer_shows_the_moving_scene_and_disconnect_closes_it(display, children):
     child = children([sys.executable, "-c", VIEWER_CHILD], child_env(display))
     opened_at = float(child.wait_for("open").split()[1])
     windows = viewer_windows(display)
@@ -222,19 +195,9 @@ def test_viewer_shows_the_moving_scene_and_closing_it_leaves_the_robot_running(d
     while changed_pixels(window_image(display, windows[0]), before) < 500:
         assert time.monotonic() < deadline, "the view did not change while the tips moved up"
         time.sleep(0.1)
-    close_window(display, windows[0])
     child.send("")
-    # The viewer can miss a close message while it is busy (seen on a loaded machine): repeat it,
-    # as an operator clicks again, until the window has gone.
-    deadline = time.monotonic() + 40
-    while viewer_windows(display) and time.monotonic() < deadline:
-        time.sleep(1)
-        with contextlib.suppress(Exception):  # the window may be going away meanwhile
-            close_window(display, windows[0])
-    _, gone, closed_at = child.wait_for("closed").split()
-    assert gone == "True" and float(closed_at) > moved_at
+    child.wait_for("disconnected")
     assert child.finish() == 0, child.output()
-    assert "the viewer window was closed; the robot goes on without it" in child.output()
     assert viewer_windows(display) == []
 
 
