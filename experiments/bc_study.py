@@ -186,14 +186,14 @@ def evaluate(
     return out
 
 
-def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+def wilson(successes: int, n: int) -> tuple[float, float]:
     """95 % Wilson score interval of a success rate, in percent."""
+    from scipy.stats import binomtest
+
     if n == 0:
         return (float("nan"), float("nan"))
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (round(100 * (centre - half), 1), round(100 * (centre + half), 1))
+    ci = binomtest(successes, n).proportion_ci(method="wilson")
+    return (round(100 * ci.low, 1), round(100 * ci.high, 1))
 
 
 def summarise(episodes: list[Episode]) -> dict:
