@@ -20,13 +20,13 @@ def tiny_run(tmp_path_factory):
 
 
 def test_tiny_run_writes_table_1_with_every_row_and_object(tiny_run):
-    rows = json.loads((tiny_run / "table_1.json").read_text())
+    rows = json.loads((tiny_run / "table_1.json").read_text())["first_pass"]
     assert [r["agent"] for r in rows] == [key for key, _ in ROWS]
     for row in rows:
         assert set(row["sim"]) == {*OBJECTS, "all"}
         assert all(0.0 <= v <= 100.0 for v in row["sim"].values())
     markdown = (tiny_run / "table_1.md").read_text()
-    assert len(markdown.strip().splitlines()) == 2 + len(ROWS)
+    assert all(f"| {label} |" in markdown for _, label in ROWS) and "noise helps BC" in markdown
     for figure in ("heatmaps.png", "covariate_shift.png"):
         assert (tiny_run / figure).stat().st_size > 10_000
     shift = json.loads((tiny_run / "covariate_shift.json").read_text())
@@ -56,7 +56,7 @@ def test_scale_defaults_to_the_papers():
     assert parser.parse_args([]).scale == "full"
     assert parser.parse_args(["--quick"]).scale == "quick"
     assert parser.parse_args(["--scale", "tiny"]).scale == "tiny"
-    assert SCALES["full"].demos == 500 and SCALES["full"].trials == 25
+    assert SCALES["full"].demos == 500 and SCALES["full"].trials == 100
 
 
 def test_job_records_count_run_time_not_queue_time(tmp_path):

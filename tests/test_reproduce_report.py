@@ -1,5 +1,7 @@
 """Table I assembly and the grid maps of the reproduction report."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -7,9 +9,11 @@ from lerobot_chopsticks.reproduce.report import (
     OBJECTS,
     PAPER_TABLE_I,
     ROWS,
+    claim_tests,
     success_grid,
     table_markdown,
     table_rows,
+    write_table,
 )
 
 
@@ -48,3 +52,45 @@ def test_success_grid_puts_seed_in_its_cell():
     grid = success_grid([True, False, True], [100_000, 100_001, 100_024])
     assert grid[0, 0] == 1.0 and grid[0, 1] == 0.0 and grid[4, 4] == 1.0
     assert np.isnan(grid).sum() == 22
+
+
+def test_success_grid_averages_the_passes_over_a_cell():
+    grid = success_grid([True, False, True, True], [100_000, 100_025, 100_050, 100_001])
+    assert grid[0, 0] == pytest.approx(2 / 3) and grid[0, 1] == 1.0
+    assert np.isnan(grid).sum() == 23
+
+
+def results_with(rates: dict[str, float], trials: int) -> dict:
+    """Every object of agent ``key`` succeeds in the first ``rates[key] * trials`` trials."""
+    return {
+        key: {
+            obj: {"successes": [t < rates.get(key, 0.0) * trials for t in range(trials)]} for obj in OBJECTS
+        }
+        for key, _ in ROWS
+    }
+
+
+def test_claims_are_one_sided_fisher_tests_on_the_pooled_trials():
+    tests = {t["claim"]: t for t in claim_tests(results_with({"bc_objc_noise": 0.9, "bc_objc": 0.1}, 100))}
+    noise = tests["noise helps BC"]
+    assert noise["successes"]["bc_objc_noise"] == (270, 300) and noise["successes"]["bc_objc"] == (30, 300)
+    assert noise["p_one_sided"] < 1e-50
+    # The ensemble (0 %) is not better than its BC (90 %): the one-sided p is ~1.
+    assert tests["the ensemble beats its BC"]["p_one_sided"] > 0.99
+
+
+def test_table_gives_the_first_pass_and_every_trial_with_intervals(tmp_path):
+    # Expert: every trial of the first pass succeeds, none after: 25 % over 100 trials.
+    markdown = write_table(results_with({"expert": 0.25}, 100), tmp_path)
+    first_pass, every = markdown.split("Every trial (100 per object)")
+    assert "| Expert | 100.0 / 100 |" in first_pass
+    assert "| Expert | 25.0 [18, 34] / 100 |" in every
+    saved = json.loads((tmp_path / "table_1.json").read_text())
+    assert saved["first_pass"][0]["trials"]["all"] == 75 and saved["every_trial"][0]["trials"]["all"] == 300
+    assert len(saved["claims"]) == 4
+
+
+def test_table_of_one_pass_has_no_second_table(tmp_path):
+    markdown = write_table(results_with({"expert": 1.0}, 25), tmp_path)
+    assert "Every trial" not in markdown and "noise helps BC" in markdown
+    assert json.loads((tmp_path / "table_1.json").read_text())["every_trial"] is None

@@ -5,7 +5,8 @@ the command runs again; an unfinished one is redone from scratch):
 
 1. ``collect:<object>``        expert demonstrations (``lerobot-chopsticks collect``), one dataset per object
 2. ``train:<agent>:<object>``  the six agents of Table I (``lerobot-train --config_path=configs/<agent>.json``)
-3. ``eval:<row>:<object>``     25 grid trials per row and object (LeRobot's ``eval_policy``), Replay included
+3. ``eval:<row>:<object>``     grid trials per row and object (LeRobot's ``eval_policy``), Replay included;
+                               100 at full scale: four passes over the 25 cells
 4. ``report``                  table_1.md/json, heatmaps.png, covariate_shift.png/json
 5. ``noise_gym``               noise injection on the paper's MuJoCo tasks, CS285 experts (noise_gym.json/png)
 """
@@ -44,12 +45,13 @@ class Scale:
 
 
 SCALES = {
-    # The paper's scale: 500 demonstrations per object, 25 trials, 15 s per trial.
+    # The paper's scale: 500 demonstrations per object, 15 s per trial; four passes over the grid
+    # (100 trials, each pass with its own seeds), the first of them the paper's 25.
     "full": Scale(
         demos=500,
         bc_steps=10000,
         episode_length=1500,
-        trials=25,
+        trials=100,
         noise_gym="full",
     ),
     # Every row and object, few demonstrations and training steps: minutes, not hours.

@@ -1,4 +1,9 @@
-"""Table I with the paper's numbers beside ours, the 5 x 5 success heatmaps, and Fig. 4 (shift)."""
+"""Table I with the paper's numbers beside ours, the 5 x 5 success heatmaps, and Fig. 4 (shift).
+
+With more trials than the paper's 25, Table I is given twice: over the first pass of the grid
+(the paper's protocol, 25 trials per object) and over every trial, with 95 % Wilson intervals;
+the paper's claims are tested with one-sided Fisher exact tests on the trials pooled over objects.
+"""
 
 from __future__ import annotations
 
@@ -34,6 +39,14 @@ PAPER_TABLE_I: dict[str, dict[str, float]] = {
     "knn_objc": {"cube": 84, "ball20": 64, "ball14": 12, "all": 53.3},
     "ensemble": {"cube": 96, "ball20": 84, "ball14": 60, "all": 80.0},
 }
+PAPER_TRIALS = 25  # trials per object in the paper: one visit of each grid cell
+# The paper's claims as (better, worse, claim), each tested on the trials pooled over objects.
+CLAIMS: tuple[tuple[str, str, str], ...] = (
+    ("bc_objc", "bc_robotc", "the object frame helps BC"),
+    ("bc_objc_noise", "bc_objc", "noise helps BC"),
+    ("ensemble", "bc_objc_noise", "the ensemble beats its BC"),
+    ("ensemble", "knn_objc", "the ensemble beats its k-NN"),
+)
 # Fig. 4's pairs: (agent, reference agent).
 SHIFT_PAIRS: tuple[tuple[str, str], ...] = (
     ("knn_objc", "bc_objc"),
@@ -42,42 +55,114 @@ SHIFT_PAIRS: tuple[tuple[str, str], ...] = (
 )
 
 
-def table_rows(results: dict[str, dict[str, dict]]) -> list[dict]:
-    """One row per agent: our and the paper's success per object and over all trials."""
+def wilson(successes: int, n: int) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate, in percent."""
+    from scipy.stats import binomtest
+
+    if n == 0:
+        return (float("nan"), float("nan"))
+    ci = binomtest(successes, n).proportion_ci(method="wilson")
+    return (round(100 * ci.low, 1), round(100 * ci.high, 1))
+
+
+def pooled(results: dict[str, dict[str, dict]], key: str, first: int | None = None) -> list[bool]:
+    """Every trial of agent ``key`` (the first ``first`` of each object if given), objects pooled."""
+    return [ok for obj in OBJECTS for ok in results[key][obj]["successes"][:first]]
+
+
+def table_rows(results: dict[str, dict[str, dict]], first: int | None = None) -> list[dict]:
+    """One row per agent: our success per object and pooled (over the first ``first`` trials of
+    each object if given), with 95 % intervals and trial counts, and the paper's beside."""
     rows = []
     for key, label in ROWS:
-        ours = {obj: results[key][obj]["success_rate"] for obj in OBJECTS}
-        trials = [s for obj in OBJECTS for s in results[key][obj]["successes"]]
-        ours["all"] = 100.0 * float(np.mean(trials))
-        rows.append({"agent": key, "label": label, "sim": ours, "paper": PAPER_TABLE_I[key]})
+        trials = {obj: results[key][obj]["successes"][:first] for obj in OBJECTS}
+        trials["all"] = pooled(results, key, first)
+        rows.append(
+            {
+                "agent": key,
+                "label": label,
+                "sim": {c: 100.0 * float(np.mean(t)) for c, t in trials.items()},
+                "ci95": {c: wilson(sum(t), len(t)) for c, t in trials.items()},
+                "trials": {c: len(t) for c, t in trials.items()},
+                "paper": PAPER_TABLE_I[key],
+            }
+        )
     return rows
 
 
-def table_markdown(rows: list[dict]) -> str:
+def claim_tests(results: dict[str, dict[str, dict]]) -> list[dict]:
+    """Each of the paper's :data:`CLAIMS` on the pooled trials: counts and the one-sided Fisher p."""
+    from scipy.stats import fisher_exact
+
+    tests = []
+    for better, worse, claim in CLAIMS:
+        counts = {key: (sum(pooled(results, key)), len(pooled(results, key))) for key in (better, worse)}
+        (k1, n1), (k2, n2) = counts[better], counts[worse]
+        p = fisher_exact([[k1, n1 - k1], [k2, n2 - k2]], alternative="greater").pvalue
+        tests.append(
+            {"claim": claim, "better": better, "worse": worse, "successes": counts, "p_one_sided": float(p)}
+        )
+    return tests
+
+
+def table_markdown(rows: list[dict], intervals: bool = False) -> str:
+    """The paper's layout (ours / paper, %); with ``intervals``, ours with its 95 % interval."""
     header = ["Method"] + [f"{OBJECT_LABELS.get(c, 'All')} sim / paper" for c in (*OBJECTS, "all")]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
-        cells = [f"{row['sim'][c]:.1f} / {row['paper'][c]:g}" for c in (*OBJECTS, "all")]
+        cells = []
+        for c in (*OBJECTS, "all"):
+            ours = f"{row['sim'][c]:.1f}"
+            if intervals:
+                ours += " [{:.0f}, {:.0f}]".format(*row["ci95"][c])
+            cells.append(f"{ours} / {row['paper'][c]:g}")
         lines.append("| " + " | ".join([row["label"], *cells]) + " |")
     return "\n".join(lines) + "\n"
 
 
+def claims_markdown(tests: list[dict]) -> str:
+    labels = dict(ROWS)
+    lines = ["| the paper's claim | ours, pooled over objects | one-sided Fisher p |", "|---|---|---|"]
+    for t in tests:
+        (k1, n1), (k2, n2) = t["successes"][t["better"]], t["successes"][t["worse"]]
+        rates = f"{labels[t['better']]} {k1}/{n1} vs {labels[t['worse']]} {k2}/{n2}"
+        lines.append(f"| {t['claim']} | {rates} | {t['p_one_sided']:.2g} |")
+    return "\n".join(lines) + "\n"
+
+
 def write_table(results: dict[str, dict[str, dict]], out_dir: Path) -> str:
-    """Write table_1.md and table_1.json; return the markdown."""
-    rows = table_rows(results)
-    markdown = table_markdown(rows)
+    """Write table_1.md and table_1.json (first pass, every trial, the claims); return the markdown."""
+    n = min(len(results[key][obj]["successes"]) for key, _ in ROWS for obj in OBJECTS)
+    first_pass = table_rows(results, first=PAPER_TRIALS)
+    parts = [
+        f"Success (%), simulation / paper, the first {min(n, PAPER_TRIALS)} trials per object (the paper's protocol):\n\n",
+        table_markdown(first_pass),
+    ]
+    every = None
+    if n > PAPER_TRIALS:
+        every = table_rows(results)
+        parts += [
+            f"\nEvery trial ({n} per object), with 95 % Wilson intervals:\n\n",
+            table_markdown(every, True),
+        ]
+    tests = claim_tests(results)
+    parts += ["\nThe paper's claims, every trial pooled over the objects:\n\n", claims_markdown(tests)]
+    markdown = "".join(parts)
     (out_dir / "table_1.md").write_text(markdown)
-    (out_dir / "table_1.json").write_text(json.dumps(rows, indent=2))
+    (out_dir / "table_1.json").write_text(
+        json.dumps({"first_pass": first_pass, "every_trial": every, "claims": tests}, indent=2)
+    )
     return markdown
 
 
 def success_grid(successes: list[bool], seeds: list[int], size: int = 5) -> np.ndarray:
-    """Success per grid cell (rows along x, away from the robot); NaN for unvisited cells."""
-    grid = np.full((size, size), np.nan)
+    """Success rate per grid cell (rows along x, away from the robot); NaN for unvisited cells."""
+    hits, visits = np.zeros((size, size)), np.zeros((size, size))
     for ok, seed in zip(successes, seeds, strict=True):
         row, col = divmod(seed % (size * size), size)
-        grid[row, col] = float(ok)
-    return grid
+        hits[row, col] += ok
+        visits[row, col] += 1
+    return np.divide(hits, visits, out=np.full((size, size), np.nan), where=visits > 0)
 
 
 def plot_heatmaps(results: dict[str, dict[str, dict]], path: Path) -> None:
