@@ -53,6 +53,11 @@ UNITS: dict[str, str] = {
 def canonicalize_quat(q: np.ndarray) -> np.ndarray:
     """Return unit quaternion(s) (w, x, y, z) with w >= 0: q and -q are the same rotation."""
     q = np.asarray(q, dtype=np.float64)
+    if q.ndim == 1:
+        # One quaternion (every env step): what the general case computes, without np.linalg.norm's
+        # and np.where's overhead (norm along an axis is sqrt(add.reduce(q * q))).
+        q = q / np.sqrt(np.add.reduce(q * q))
+        return -q if q[0] < 0 else q
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     return np.where(q[..., :1] < 0, -q, q)
 

@@ -13,6 +13,7 @@ Success (paper Sec. III-B): the object touches both sticks, its centre is at lea
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -44,11 +45,14 @@ OPENING_RANGE = (0.0, 0.4)  # rad
 # Targets outside this box (tip position, m) are clamped into it.
 WORKSPACE_LOW = np.array([0.25, -0.25, 0.0])
 WORKSPACE_HIGH = np.array([0.70, 0.25, 0.35])
-_INSTABILITY_WARNINGS = (
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-    mujoco.mjtWarning.mjWARN_BADQACC,
-)
+_INSTABILITY_WARNINGS = [
+    int(w)
+    for w in (
+        mujoco.mjtWarning.mjWARN_BADQPOS,
+        mujoco.mjtWarning.mjWARN_BADQVEL,
+        mujoco.mjtWarning.mjWARN_BADQACC,
+    )
+]
 
 
 def orientation_quat(yaw: float, pitch: float, roll: float) -> np.ndarray:
@@ -115,8 +119,8 @@ class ChopsticksEnv(gym.Env):
         ]
         self._obj_qpos = self.model.jnt_qposadr[name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, "object_free")]
         self._obj_geom = name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "object")
-        self._bottom_geoms = [name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in BOTTOM_STICK_GEOMS]
-        self._top_geoms = [name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in TOP_STICK_GEOMS]
+        self._bottom_geoms = {name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in BOTTOM_STICK_GEOMS}
+        self._top_geoms = {name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in TOP_STICK_GEOMS}
         self._rest_z = self.plate.top + self.object.half_size
         self._hold_steps = round(HOLD_TIME * FPS)
         self._renderer: mujoco.Renderer | None = None
@@ -162,10 +166,12 @@ class ChopsticksEnv(gym.Env):
     @property
     def state(self) -> np.ndarray:
         """The 11-D state: tip pose by the believed model, the opening, the tracked object."""
-        pose = np.empty(8)
-        pose[:7] = self.kinematics.tip_pose(self.arm_q)
-        pose[layout.OPENING] = self.data.qpos[self._open_qpos]
-        return layout.make_state(pose, self.object_pos)
+        state = np.empty(layout.STATE_DIM)
+        state[:7] = self.kinematics.tip_pose(self.arm_q)
+        state[layout.OPENING] = self.data.qpos[self._open_qpos]
+        state[layout.OBJECT] = self.data.qpos[self._obj_qpos : self._obj_qpos + 3]
+        state[layout.QUAT] = layout.canonicalize_quat(state[layout.QUAT])
+        return state
 
     def _observation(self) -> dict[str, np.ndarray]:
         state = self.state
@@ -223,31 +229,36 @@ class ChopsticksEnv(gym.Env):
             raise ValueError(
                 f"action must have shape ({layout.ACTION_DIM},) {layout.ACTION_NAMES}, got {action.shape}"
             )
-        bad = [name for name, ok in zip(layout.ACTION_NAMES, np.isfinite(action), strict=True) if not ok]
-        if bad:
+        if not np.isfinite(action).all():
+            bad = [name for name, ok in zip(layout.ACTION_NAMES, np.isfinite(action), strict=True) if not ok]
             raise ValueError(f"action has non-finite values in {bad}: {action.tolist()}")
-        if np.linalg.norm(action[layout.QUAT]) < 1e-6:
-            raise ValueError(f"action quaternion {action[layout.QUAT].tolist()} has zero norm")
+        quat = action[layout.QUAT]
+        if math.sqrt(quat.dot(quat)) < 1e-6:  # np.linalg.norm's computation, without its wrapper
+            raise ValueError(f"action quaternion {quat.tolist()} has zero norm")
         return action
 
     def step(self, action):
+        # The small-array work below uses the NumPy calls that compute the same floats as the
+        # obvious ones at a fraction of their overhead (minimum/maximum with the bound first is
+        # np.clip, also for a signed zero); tests/test_sim_trajectories.py checks it bit for bit.
         action = self._check_action(action)
-        position = np.clip(action[layout.POS], WORKSPACE_LOW, WORKSPACE_HIGH)
-        opening = float(np.clip(action[layout.OPENING], *OPENING_RANGE))
-        clamped = bool(np.any(position != action[layout.POS]) or opening != action[layout.OPENING])
+        target = action[layout.POS]
+        position = np.minimum(WORKSPACE_HIGH, np.maximum(WORKSPACE_LOW, target))
+        low, high = OPENING_RANGE
+        opening = min(high, max(low, float(action[layout.OPENING])))
+        clamped = bool((position != target).any() or opening != action[layout.OPENING])
         q_target, ik_residual = self.kinematics.solve_ik(position, action[layout.QUAT], self.arm_q)
         if self.actuation_noise > 0:
-            q_target = q_target + self._episode_rng.normal(0.0, self.actuation_noise, 6)
+            q_target += self._episode_rng.normal(0.0, self.actuation_noise, 6)
         self.data.ctrl[:6] = q_target
         self.data.ctrl[6] = opening
 
         instabilities = self._instability_count()
-        for _ in range(SUBSTEPS):
-            mujoco.mj_step(self.model, self.data)
+        mujoco.mj_step(self.model, self.data, nstep=SUBSTEPS)  # the same as SUBSTEPS single steps
         physics_error = bool(
             self._instability_count() > instabilities
-            or not np.all(np.isfinite(self.data.qpos))
-            or not np.all(np.isfinite(self.data.qvel))
+            or not np.isfinite(self.data.qpos).all()
+            or not np.isfinite(self.data.qvel).all()
         )
         self._steps += 1
         if physics_error:
@@ -268,16 +279,15 @@ class ChopsticksEnv(gym.Env):
     def _instability_count(self) -> int:
         # MuJoCo resets the data itself on a bad qpos/qvel (leaving finite values), so its
         # warning counters, not only NaNs, tell that the simulation blew up.
-        return sum(self.data.warning[w].number for w in _INSTABILITY_WARNINGS)
+        return int(self.data.warning.number[_INSTABILITY_WARNINGS].sum())
 
     def _object_held(self) -> bool:
         """Touching both sticks and lifted: what "held in the air" means for success."""
-        if self.object_pos[2] - self._rest_z < LIFT_HEIGHT:
+        if self.data.qpos[self._obj_qpos + 2] - self._rest_z < LIFT_HEIGHT:
             return False
-        ncon = self.data.ncon
-        g1, g2 = self.data.contact.geom1[:ncon], self.data.contact.geom2[:ncon]
-        other = np.concatenate([g2[g1 == self._obj_geom], g1[g2 == self._obj_geom]])
-        return bool(np.isin(other, self._bottom_geoms).any() and np.isin(other, self._top_geoms).any())
+        pairs = self.data.contact.geom[: self.data.ncon]  # (ncon, 2) geom ids of each contact
+        touching = set(pairs[(pairs == self._obj_geom).any(axis=1)].ravel().tolist())
+        return not touching.isdisjoint(self._bottom_geoms) and not touching.isdisjoint(self._top_geoms)
 
     # ----------------------------------------------------------------------------- render
     def render(self) -> np.ndarray:

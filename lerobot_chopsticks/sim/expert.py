@@ -15,6 +15,7 @@ pitch and roll of the sticks, approach height, pauses) vary demonstrations as hu
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -31,6 +32,7 @@ BOTTOM_GAP = 0.005  # m, between the object and the bottom stick before closing
 TOP_GAP = 0.006  # m, between the object and the open top stick
 SQUEEZE = 0.06  # rad: closing target below the contact angle, which sets the grip force
 SETTLE_STEPS = 15  # steps of closing before lifting
+_LIFT = np.array([0.0, 0.0, LIFT_HEIGHT + 0.03])  # lift target above the grasp pose
 
 
 @dataclass(frozen=True)
@@ -58,8 +60,13 @@ class Style:
 
 def _distance_to_segment(point: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
     along = end - start
-    t = np.clip(np.dot(point - start, along) / max(np.dot(along, along), 1e-12), 0.0, 1.0)
-    return float(np.linalg.norm(point - (start + t * along)))
+    t = min(1.0, max(0.0, (point - start).dot(along) / max(along.dot(along), 1e-12)))
+    return _norm(point - (start + t * along))
+
+
+def _norm(vec: np.ndarray) -> float:
+    """``np.linalg.norm(vec)`` (which is ``sqrt(vec.dot(vec))``) without its wrapper's overhead."""
+    return math.sqrt(vec.dot(vec))
 
 
 class ScriptedExpert:
@@ -67,10 +74,12 @@ class ScriptedExpert:
 
     def __init__(self, task: str, seed: int | None = 0):
         self.object = object_spec(task)
+        self._offset, self._contact, self._opened = self._grasp_offsets()  # fixed by the object
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:
         self.style = Style() if seed is None else Style.sample(np.random.default_rng(seed))
+        self._above = np.array([0.0, 0.0, self.style.approach_height])
         self._paused = 0
         self._closing = 0  # steps spent closing, so that the squeeze settles before lifting
         self.phase = "approach"
@@ -88,44 +97,44 @@ class ScriptedExpert:
         return np.array([-back, lateral, 0.0]), contact, opened
 
     def act(self, state: np.ndarray) -> np.ndarray:
+        # Called at every env step: scalars are Python floats and norms ``_norm``, which compute
+        # the same floats as the NumPy calls they replace (tests/test_sim_trajectories.py).
         state = np.asarray(state, dtype=np.float64)
-        tip, quat, opening, obj = (
-            state[layout.POS],
-            state[layout.QUAT],
-            state[layout.OPENING],
-            state[layout.OBJECT],
-        )
+        tip, quat, obj = state[layout.POS], state[layout.QUAT], state[layout.OBJECT]
+        opening = float(state[layout.OPENING])
         s = self.style
+        half_size = self.object.half_size
         yaw = np.arctan2(obj[1], obj[0]) + s.yaw_offset
         grasp_quat = orientation_quat(yaw, s.pitch, s.roll)
-        offset, contact, opened = self._grasp_offsets()
-        grasp = obj - _rotate(grasp_quat, offset)
+        contact, opened = self._contact, self._opened
+        grasp = obj - _rotate(grasp_quat, self._offset)
         # Keep the tip clear of the plate, whose height the resting object tells.
-        grasp[2] = max(grasp[2], obj[2] - self.object.half_size + STICK_RADIUS + 0.0015)
-        above = grasp + np.array([0.0, 0.0, s.approach_height])
+        grasp[2] = max(grasp[2], obj[2] - half_size + STICK_RADIUS + 0.0015)
+        above = grasp + self._above
 
-        rel = _rotate(_conjugate(quat), obj - tip)  # the object in the sticks' frame
-        reach = STICK_LENGTH + rel[0]
+        # The object in the sticks' frame.
+        rel_x, rel_y, rel_z = _rotate(_conjugate(quat), obj - tip).tolist()
+        reach = STICK_LENGTH + rel_x
         between = (
-            -0.035 < rel[0] < 0.004
-            and -0.002 < rel[1] < reach * opening + 0.002
-            and abs(rel[2]) < self.object.half_size + 0.004
+            -0.035 < rel_x < 0.004
+            and -0.002 < rel_y < reach * opening + 0.002
+            and abs(rel_z) < half_size + 0.004
         )
         # At the grasp, or stopped just above it (by the plate, when the tip is lower than believed).
-        at_grasp = np.linalg.norm((tip - grasp)[:2]) < 0.003 and tip[2] - grasp[2] < 0.004
+        at_grasp = _norm((tip - grasp)[:2]) < 0.003 and tip[2] - grasp[2] < 0.004
         off_path = _distance_to_segment(tip, above, grasp)
 
         # Squeezed: the opening has come down to the object's width where it lies along the sticks.
-        squeezed = opening < 2 * (self.object.half_size + STICK_RADIUS) / reach + 0.01
+        squeezed = opening < 2 * (half_size + STICK_RADIUS) / reach + 0.01
         if between and squeezed and (self.phase == "lift" or self._closing >= SETTLE_STEPS):
             self.phase = "lift"
-            target, target_opening = grasp + np.array([0.0, 0.0, LIFT_HEIGHT + 0.03]), contact - SQUEEZE
+            target, target_opening = grasp + _LIFT, contact - SQUEEZE
             target[:2] = tip[:2]
         elif between and (at_grasp or opening < opened - 0.02):
             self.phase = "close"
             self._closing += 1
             target, target_opening = grasp, contact - SQUEEZE
-        elif np.linalg.norm(tip - above) < 0.003 or (self.phase in ("descend", "close") and off_path < 0.006):
+        elif _norm(tip - above) < 0.003 or (self.phase in ("descend", "close") and off_path < 0.006):
             self.phase = "descend"
             if self._paused < s.pause_steps:
                 self._paused += 1
@@ -138,25 +147,22 @@ class ScriptedExpert:
 
         step = s.speed * LOOKAHEAD
         delta = target - tip
-        dist = np.linalg.norm(delta)
-        position = target if dist <= step else tip + delta * (step / dist)
-        return np.concatenate(
-            [
-                position,
-                self._turn(quat, grasp_quat, 1.5 * LOOKAHEAD),
-                [np.clip(target_opening, *OPENING_RANGE)],
-            ]
-        )
+        dist = _norm(delta)
+        action = np.empty(layout.ACTION_DIM)
+        action[layout.POS] = target if dist <= step else tip + delta * (step / dist)
+        action[layout.QUAT] = self._turn(quat, grasp_quat, 1.5 * LOOKAHEAD)
+        action[layout.OPENING] = min(OPENING_RANGE[1], max(OPENING_RANGE[0], target_opening))  # np.clip
+        return action
 
     @staticmethod
     def _turn(current: np.ndarray, target: np.ndarray, max_angle: float) -> np.ndarray:
         """Rotate from ``current`` towards ``target`` by at most ``max_angle`` (rad), the short way."""
-        current = current / np.linalg.norm(current)
-        if np.dot(current, target) < 0:
+        current = current / _norm(current)
+        if current.dot(target) < 0:
             target = -target
         delta = np.empty(3)
         mujoco.mju_subQuat(delta, target, current)  # rotation vector taking current to target
-        angle = np.linalg.norm(delta)
+        angle = _norm(delta)
         if angle <= max_angle:
             return layout.canonicalize_quat(target)
         quat = current.copy()
@@ -166,7 +172,7 @@ class ScriptedExpert:
 
 def _rotate(quat: np.ndarray, vec: np.ndarray) -> np.ndarray:
     out = np.empty(3)
-    mujoco.mju_rotVecQuat(out, np.asarray(vec, dtype=np.float64), quat / np.linalg.norm(quat))
+    mujoco.mju_rotVecQuat(out, np.asarray(vec, dtype=np.float64), quat / _norm(quat))
     return out
 
 

@@ -8,11 +8,13 @@ simulated robot keeps the nominal one. ``model_error = 0`` makes both the same.
 
 from __future__ import annotations
 
+import math
 from functools import cache
 
 import mujoco
 import numpy as np
 import pinocchio as pin
+from numpy.linalg import _umath_linalg
 
 from lerobot_chopsticks.sim.scene import ARM_JOINTS, OPENING_JOINT, ROBOT_XML
 
@@ -21,6 +23,7 @@ from lerobot_chopsticks.sim.scene import ARM_JOINTS, OPENING_JOINT, ROBOT_XML
 TRANSLATION_STD = 0.0008  # m
 ROTATION_STD = 0.0015  # rad
 ORIENTATION_WEIGHT = 0.2  # m per rad: how IK trades orientation error against position error
+_EYE6 = np.eye(6)
 
 
 @cache
@@ -67,18 +70,22 @@ class Kinematics:
         self.tip_id = self.model.getFrameId("tip")
         self.lower = self.model.lowerPositionLimit[:6].copy()
         self.upper = self.model.upperPositionLimit[:6].copy()
-        self._q = np.zeros(self.model.nq)
+        self._q = np.zeros(self.model.nq)  # the full configuration (arm + opening), reused per call
+        self._err = np.empty(6)
 
     def tip_transform(self, q: np.ndarray) -> pin.SE3:
         self._q[:6] = q
-        pin.framesForwardKinematics(self.model, self.data, self._q)
-        return self.data.oMf[self.tip_id]
+        pin.forwardKinematics(self.model, self.data, self._q)
+        return pin.updateFramePlacement(self.model, self.data, self.tip_id)  # data.oMf[tip_id]
 
     def tip_pose(self, q: np.ndarray) -> np.ndarray:
         """The 7-D tip pose [x, y, z, qw, qx, qy, qz] (quaternion not canonicalised)."""
         placement = self.tip_transform(q)
-        quat = pin.Quaternion(placement.rotation)
-        return np.array([*placement.translation, quat.w, quat.x, quat.y, quat.z])
+        x, y, z, w = pin.Quaternion(placement.rotation).coeffs()
+        pose = np.empty(7)
+        pose[:3] = placement.translation
+        pose[3:] = w, x, y, z
+        return pose
 
     def solve_ik(
         self,
@@ -93,25 +100,35 @@ class Kinematics:
 
         Returns ``(q, residual)``; the residual is the norm of [position error (m),
         ORIENTATION_WEIGHT * rotation error (rad)] at the returned ``q``.
+
+        Runs at every env step, so the loop avoids NumPy's wrappers where an equivalent
+        call computes the same floats (``sqrt(e.dot(e))`` is what ``np.linalg.norm`` does,
+        ``minimum(upper, maximum(lower, q))`` what ``np.clip`` does, and the LAPACK gufunc
+        behind ``np.linalg.solve`` is called directly: ``damping > 0`` makes the matrix
+        positive definite, so the singular case its wrapper turns into an error cannot occur).
+        The recorded trajectories of ``tests/test_sim_trajectories.py`` check this bit for bit.
         """
+        if not damping > 0:
+            raise ValueError(f"damping must be > 0, got {damping}")
+        model, data, tip = self.model, self.data, self.tip_id
+        lower, upper = self.lower, self.upper
         w, x, y, z = quat_wxyz
         target_rot = pin.Quaternion(w, x, y, z).normalized().matrix()
-        q = np.clip(np.asarray(q_init, dtype=np.float64), self.lower, self.upper)
-        full = np.zeros(self.model.nq)
-        residual = np.inf
+        q = np.minimum(upper, np.maximum(lower, np.asarray(q_init, dtype=np.float64)))
+        regulariser = damping**2 * _EYE6
+        full, err = self._q, self._err
+        residual = math.inf
         for iteration in range(max_iters + 1):
             full[:6] = q
-            pin.computeJointJacobians(self.model, self.data, full)
-            pin.updateFramePlacement(self.model, self.data, self.tip_id)
-            current = self.data.oMf[self.tip_id]
-            err = np.empty(6)
-            err[:3] = position - current.translation
+            pin.computeJointJacobians(model, data, full)
+            current = pin.updateFramePlacement(model, data, tip)
+            np.subtract(position, current.translation, out=err[:3])
             err[3:] = ORIENTATION_WEIGHT * pin.log3(target_rot @ current.rotation.T)
-            residual = float(np.linalg.norm(err))
+            residual = math.sqrt(err.dot(err))
             if residual < tol or iteration == max_iters:
                 break
-            jac = pin.getFrameJacobian(self.model, self.data, self.tip_id, pin.LOCAL_WORLD_ALIGNED)[:, :6]
+            jac = pin.getFrameJacobian(model, data, tip, pin.LOCAL_WORLD_ALIGNED)[:, :6]
             jac[3:] *= ORIENTATION_WEIGHT
-            dq = jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(6), err)
-            q = np.clip(q + dq, self.lower, self.upper)
+            dq = jac.T @ _umath_linalg.solve1(jac @ jac.T + regulariser, err)
+            q = np.minimum(upper, np.maximum(lower, q + dq))
         return q, residual
