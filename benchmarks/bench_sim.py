@@ -3,8 +3,9 @@
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_sim.py --out outputs/bench_sim.json
 
 Measures, in one run on one machine:
-- ``env.step`` throughput against bare ``mujoco.mj_step`` x 5 on the same model (the overhead
-  of IK, the action checks and the observation), and the real-time factor;
+- ``env.step`` and ``ScriptedExpert.act`` times beside their floors from the same process:
+  bare ``mujoco.mj_step`` x 5 on the same model, replaying env.step's controls and with the arm
+  still, as ratios (floor / figure: 1 = no overhead), and the real-time factor;
 - IK solve time p50/p99: the small-step solves of control (recorded from expert episodes,
   warm-started at the measured joints) and cold solves (plate targets from the home joints);
 - the model error's tip position error over the plate workspace, for model_error_seed 0..9;
@@ -36,10 +37,16 @@ GRID_CELLS = 25
 
 
 # --------------------------------------------------------------------------------- throughput
-def bench_step(steps: int, seed: int = 12) -> tuple[dict, list[tuple]]:
-    """Time env.step along expert episodes, then the same number of bare mj_step x SUBSTEPS.
+def bench_step(steps: int, reps: int, seed: int = 12) -> tuple[dict, list[tuple]]:
+    """Time env.step along expert episodes against its floors, ``reps`` times in one process.
 
-    Returns the timings and the IK calls that control made (for the IK benchmark).
+    Each repetition runs ``steps`` env steps with the expert's actions, then the floors on the
+    same model: bare ``mj_step`` x SUBSTEPS replaying the controls env.step set (the same
+    physics, contacts included), and bare ``mj_step`` x SUBSTEPS from the reset state with
+    the controls left alone (the arm holding still: the issue's floor). Times are wall clock
+    and this thread's CPU time (which leaves out the time other jobs of a loaded machine take
+    the core); each figure is the median over the repetitions, each ratio the median of the
+    repetitions' ratios. Returns them and the IK calls that control made (for the IK benchmark).
     """
     env = ChopsticksEnv(task="cube", placement="grid")
     ik_calls: list[tuple] = []
@@ -49,38 +56,71 @@ def bench_step(steps: int, seed: int = 12) -> tuple[dict, list[tuple]]:
         ik_calls.append((np.array(position), np.array(quat), np.array(q_init)))
         return solve(position, quat, q_init, *args, **kwargs)
 
-    env.kinematics.solve_ik = recording_solve
-    expert = ScriptedExpert("cube", seed=None)
-    obs, _ = env.reset(seed=seed)
-    step_time = act_time = 0.0
-    for _ in range(steps):
-        t0 = time.perf_counter()
-        action = expert.act(obs["agent_pos"])
-        t1 = time.perf_counter()
-        obs, _, terminated, truncated, _ = env.step(action)
-        t2 = time.perf_counter()
-        act_time += t1 - t0
-        step_time += t2 - t1
-        if terminated or truncated:
-            obs, _ = env.reset(seed=seed)
-    env.kinematics.solve_ik = solve
+    clocks = {"wall": time.perf_counter, "cpu": time.thread_time}
+    rows = []
+    for _ in range(reps):
+        row = dict.fromkeys(
+            (f"{what}_{clock}" for what in ("step", "act", "replay", "still") for clock in clocks), 0.0
+        )
+        env.kinematics.solve_ik = recording_solve
+        expert = ScriptedExpert("cube", seed=None)
+        obs, _ = env.reset(seed=seed)
+        episodes = [[]]  # the controls of each episode, for the replay
+        for _ in range(steps):
+            t0 = {c: f() for c, f in clocks.items()}
+            action = expert.act(obs["agent_pos"])
+            t1 = {c: f() for c, f in clocks.items()}
+            obs, _, terminated, truncated, _ = env.step(action)
+            t2 = {c: f() for c, f in clocks.items()}
+            for c in clocks:
+                row[f"act_{c}"] += t1[c] - t0[c]
+                row[f"step_{c}"] += t2[c] - t1[c]
+            episodes[-1].append(env.data.ctrl.copy())
+            if terminated or truncated:
+                obs, _ = env.reset(seed=seed)
+                expert.reset(None)
+                episodes.append([])
+        env.kinematics.solve_ik = solve
 
-    data = mujoco.MjData(env.model)
-    env.reset(seed=seed)
-    mujoco.mj_copyData(data, env.model, env.data)
-    t0 = time.perf_counter()
-    for _ in range(steps * SUBSTEPS):
-        mujoco.mj_step(env.model, data)
-    bare_time = time.perf_counter() - t0
-    result = {
-        "steps": steps,
-        "env_step_us": 1e6 * step_time / steps,
-        "bare_mj_step_x5_us": 1e6 * bare_time / steps,
-        "env_step_over_bare": step_time / bare_time,
-        "env_steps_per_s": steps / step_time,
-        "real_time_factor": steps / FPS / step_time,
-        "expert_act_us": 1e6 * act_time / steps,
-    }
+        data = mujoco.MjData(env.model)
+        for controls in episodes:
+            env.reset(seed=seed)
+            mujoco.mj_copyData(data, env.model, env.data)
+            for ctrl in controls:
+                t0 = {c: f() for c, f in clocks.items()}
+                data.ctrl[:] = ctrl
+                for _ in range(SUBSTEPS):
+                    mujoco.mj_step(env.model, data)
+                for c, f in clocks.items():
+                    row[f"replay_{c}"] += f() - t0[c]
+        env.reset(seed=seed)
+        mujoco.mj_copyData(data, env.model, env.data)
+        t0 = {c: f() for c, f in clocks.items()}
+        for _ in range(steps * SUBSTEPS):
+            mujoco.mj_step(env.model, data)
+        for c, f in clocks.items():
+            row[f"still_{c}"] += f() - t0[c]
+        rows.append(row)
+
+    def median(key: str) -> float:
+        return float(np.median([row[key] for row in rows]))
+
+    def median_ratio(num: str, den: str) -> float:
+        return float(np.median([row[num] / row[den] for row in rows]))
+
+    result = {"steps": steps, "reps": reps}
+    for c in clocks:
+        result[c] = {
+            "env_step_us": 1e6 * median(f"step_{c}") / steps,
+            "replay_mj_step_x5_us": 1e6 * median(f"replay_{c}") / steps,
+            "still_mj_step_x5_us": 1e6 * median(f"still_{c}") / steps,
+            "replay_over_env_step": median_ratio(f"replay_{c}", f"step_{c}"),
+            "still_over_env_step": median_ratio(f"still_{c}", f"step_{c}"),
+            "expert_act_us": 1e6 * median(f"act_{c}") / steps,
+            "expert_act_over_replay": median_ratio(f"act_{c}", f"replay_{c}"),
+        }
+    result["env_steps_per_s"] = steps / median("step_wall")
+    result["real_time_factor"] = steps / FPS / median("step_wall")
     return result, ik_calls
 
 
@@ -180,12 +220,9 @@ def expert_episode(job: tuple[str, int, str, int]) -> dict:
     }
 
 
-def bench_success(styles: list[str], workers: int, model_error_seed: int) -> dict:
+def bench_success(styles: list[str], workers: int, model_error_seed: int, cells: int = GRID_CELLS) -> dict:
     jobs = [
-        (task, cell, style, model_error_seed)
-        for style in styles
-        for task in TASKS
-        for cell in range(GRID_CELLS)
+        (task, cell, style, model_error_seed) for style in styles for task in TASKS for cell in range(cells)
     ]
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
         results = pool.map(expert_episode, jobs, chunksize=5)
@@ -206,12 +243,25 @@ def bench_success(styles: list[str], workers: int, model_error_seed: int) -> dic
 # ------------------------------------------------------------------------------------- report
 def print_report(report: dict) -> None:
     step = report["step"]
-    print(f"\n== env.step ({step['steps']} steps of expert episodes, cube, model error on)")
-    print(f"env.step              {step['env_step_us']:8.1f} us   ({step['env_steps_per_s']:.0f} steps/s)")
-    print(f"bare mj_step x{SUBSTEPS}       {step['bare_mj_step_x5_us']:8.1f} us")
-    print(f"ratio env/bare        {step['env_step_over_bare']:8.2f}")
-    print(f"real-time factor      {step['real_time_factor']:8.1f} x")
-    print(f"expert.act            {step['expert_act_us']:8.1f} us")
+    print(
+        f"\n== env.step ({step['steps']} steps of expert episodes, cube, model error on; "
+        f"median of {step['reps']} repetitions in this process)"
+    )
+    print("                                   wall us   cpu us   floor / figure (wall, cpu)")
+    for name, key, floor in (
+        ("env.step", "env_step_us", None),
+        (f"  floor: bare mj_step x{SUBSTEPS}, replayed", "replay_mj_step_x5_us", "replay_over_env_step"),
+        (f"  floor: bare mj_step x{SUBSTEPS}, arm still", "still_mj_step_x5_us", "still_over_env_step"),
+        ("expert.act (target <= 50 us)", "expert_act_us", None),
+    ):
+        wall, cpu = step["wall"][key], step["cpu"][key]
+        ratio = f"   {step['wall'][floor]:.2f}  {step['cpu'][floor]:.2f}" if floor else ""
+        print(f"{name:34s} {wall:8.1f} {cpu:8.1f}{ratio}")
+    print(
+        f"expert.act / replayed floor        {step['wall']['expert_act_over_replay']:8.2f} "
+        f"{step['cpu']['expert_act_over_replay']:8.2f}   (machine-independent size of act)"
+    )
+    print(f"env steps/s {step['env_steps_per_s']:.0f}, real-time factor {step['real_time_factor']:.1f} x")
     ik = report["ik"]
     print("\n== IK solve (DLS, Pinocchio)     p50 us   p99 us      n")
     for name in ("control", "cold"):
@@ -226,7 +276,7 @@ def print_report(report: dict) -> None:
     print(f"all   {error['mean_mm']:7.2f}  {error['max_mm']:6.2f}")
     targets = {"cube": 0.96, "ball20": 0.88, "ball14": 0.80}
     print(
-        f"\n== scripted expert, 25-cell grid, model error on (model_error_seed {report['model_error_seed']})"
+        f"\n== scripted expert, {report['cells']}-cell grid, model error on (model_error_seed {report['model_error_seed']})"
     )
     print("style   task     success  target  steps  physics errors  failed cells")
     for style, rows in report["success"].items():
@@ -246,7 +296,15 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--out", type=Path, default=Path("outputs/bench_sim.json"), help="JSON report path")
-    parser.add_argument("--steps", type=int, default=3000, help="env steps for the throughput benchmark")
+    parser.add_argument(
+        "--steps", type=int, default=1000, help="env steps per repetition of the throughput benchmark"
+    )
+    parser.add_argument(
+        "--reps", type=int, default=5, help="repetitions of the throughput benchmark (medians)"
+    )
+    parser.add_argument(
+        "--cells", type=int, default=GRID_CELLS, help="grid cells of the success table (25: all)"
+    )
     parser.add_argument("--workers", type=int, default=2, help="processes for the success table")
     parser.add_argument(
         "--styles",
@@ -263,7 +321,7 @@ def main() -> None:
 
     start = time.perf_counter()
     home_q = ChopsticksEnv()._home_q
-    step, ik_calls = bench_step(args.steps)
+    step, ik_calls = bench_step(args.steps, args.reps)
     report = {
         "command": "benchmarks/bench_sim.py " + " ".join(os.sys.argv[1:]),
         "machine": {
@@ -273,12 +331,13 @@ def main() -> None:
             "mujoco": mujoco.__version__,
         },
         "model_error_seed": args.model_error_seed,
+        "cells": args.cells,
         "step": step,
         "ik": bench_ik(ik_calls, home_q),
         "model_error": bench_model_error(home_q, range(10)),
         "success": {}
         if args.skip_success
-        else bench_success(args.styles, args.workers, args.model_error_seed),
+        else bench_success(args.styles, args.workers, args.model_error_seed, args.cells),
     }
     report["wall_s"] = time.perf_counter() - start
     report["machine"]["load_average_at_end"] = os.getloadavg()

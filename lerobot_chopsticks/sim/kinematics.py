@@ -123,12 +123,14 @@ class Kinematics:
             pin.computeJointJacobians(model, data, full)
             current = pin.updateFramePlacement(model, data, tip)
             np.subtract(position, current.translation, out=err[:3])
-            err[3:] = ORIENTATION_WEIGHT * pin.log3(target_rot @ current.rotation.T)
+            np.multiply(pin.log3(target_rot @ current.rotation.T), ORIENTATION_WEIGHT, out=err[3:])
             residual = math.sqrt(err.dot(err))
             if residual < tol or iteration == max_iters:
                 break
             jac = pin.getFrameJacobian(model, data, tip, pin.LOCAL_WORLD_ALIGNED)[:, :6]
             jac[3:] *= ORIENTATION_WEIGHT
-            dq = jac.T @ _umath_linalg.solve1(jac @ jac.T + regulariser, err)
-            q = np.minimum(upper, np.maximum(lower, q + dq))
+            normal = jac @ jac.T
+            normal += regulariser
+            q = q + jac.T @ _umath_linalg.solve1(normal, err)
+            np.minimum(upper, np.maximum(lower, q, out=q), out=q)
         return q, residual
