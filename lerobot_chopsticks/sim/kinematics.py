@@ -14,7 +14,6 @@ from functools import cache
 import mujoco
 import numpy as np
 import pinocchio as pin
-from numpy.linalg import _umath_linalg
 
 from lerobot_chopsticks.sim.scene import ARM_JOINTS, OPENING_JOINT, ROBOT_XML
 
@@ -103,9 +102,8 @@ class Kinematics:
 
         Runs at every env step, so the loop avoids NumPy's wrappers where an equivalent
         call computes the same floats (``sqrt(e.dot(e))`` is what ``np.linalg.norm`` does,
-        ``minimum(upper, maximum(lower, q))`` what ``np.clip`` does, and the LAPACK gufunc
-        behind ``np.linalg.solve`` is called directly: ``damping > 0`` makes the matrix
-        positive definite, so the singular case its wrapper turns into an error cannot occur).
+        ``minimum(upper, maximum(lower, q))`` what ``np.clip`` does; ``damping > 0`` keeps the
+        normal matrix positive definite, so ``np.linalg.solve`` cannot meet a singular one).
         The recorded trajectories of ``tests/test_sim_trajectories.py`` check this bit for bit.
         """
         if not damping > 0:
@@ -131,6 +129,6 @@ class Kinematics:
             jac[3:] *= ORIENTATION_WEIGHT
             normal = jac @ jac.T
             normal += regulariser
-            q = q + jac.T @ _umath_linalg.solve1(normal, err)
+            q = q + jac.T @ np.linalg.solve(normal, err)
             np.minimum(upper, np.maximum(lower, q, out=q), out=q)
         return q, residual
