@@ -48,10 +48,11 @@ from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble i
 from lerobot_chopsticks.policies.bc_knn_ensemble.modeling_bc_knn_ensemble import (  # noqa: E402
     BCKnnEnsemblePolicy,
 )
+from lerobot_chopsticks.policies.common.bc import bc_loss  # noqa: E402
 from lerobot_chopsticks.policies.knn.configuration_knn import KnnConfig  # noqa: E402
 from lerobot_chopsticks.policies.knn.modeling_knn import KnnPolicy  # noqa: E402
 from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import NoiseBCConfig  # noqa: E402
-from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import NoiseBCPolicy, bc_loss  # noqa: E402
+from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import NoiseBCPolicy  # noqa: E402
 
 EPISODE_LENGTH = 600
 FEATURES = {

@@ -29,14 +29,14 @@ from torch.nn.functional import normalize
 from lerobot_chopsticks.frames import action_from_object_frame, action_to_object_frame, state_to_object_frame
 from lerobot_chopsticks.layout import OBJECT, OPENING, POS, QUAT
 from lerobot_chopsticks.noise import inject_state_noise
-from lerobot_chopsticks.policies.mlp import build_mlp
-from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import BCSettings
-from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import (
+from lerobot_chopsticks.policies.common.bc import (
     MIN_STD,
     BCNetwork,
     noise_scales,
     pose_loss,
 )
+from lerobot_chopsticks.policies.common.mlp import build_mlp
+from lerobot_chopsticks.policies.common.settings import BCSettings
 
 VALIDATION_START_SEED = 200_000
 DAGGER_START_SEED = 300_000

@@ -15,16 +15,16 @@ pair only so that ``lerobot.policies.make_pre_post_processors(pretrained_path=..
 after loading a checkpoint (see ``_reconnect_relative_absolute_steps`` there); none of the parents'
 relative-action behaviour is used.
 
-:func:`frame_state_stats` computes the statistics of the transformed training states, which the
-policies normalise with (the raw dataset's ``stats.json`` describes robot-frame data only).
+This module depends on :mod:`lerobot_chopsticks.layout` and LeRobot's processor machinery only.
+The policies' config base (``policies/config_base.py``) and the statistics of the transformed
+training states (``policies/common/stats.py``) build on it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-import numpy as np
 import torch
 from lerobot.configs import PipelineFeatureType, PolicyFeature, PreTrainedConfig
 from lerobot.lerobot_types import EnvTransition, PolicyAction, TransitionKey
@@ -37,11 +37,7 @@ from lerobot.processor import (
 from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
 from lerobot.utils.constants import OBS_STATE
 
-from lerobot_chopsticks.layout import OBJECT, POS, STATE_DIM, STATE_NAMES
-from lerobot_chopsticks.policies.config_base import LayoutPolicyConfig
-
-if TYPE_CHECKING:
-    from lerobot.datasets import LeRobotDatasetMetadata
+from lerobot_chopsticks.layout import OBJECT, POS, STATE_DIM
 
 FRAMES: tuple[str, ...] = ("robot", "object")
 
@@ -49,21 +45,6 @@ FRAMES: tuple[str, ...] = ("robot", "object")
 def check_frame(frame: str) -> None:
     if frame not in FRAMES:
         raise ValueError(f"frame must be one of {FRAMES}, got {frame!r}")
-
-
-@dataclass
-class FramePolicyConfig(LayoutPolicyConfig):
-    """What the learned policies' configs share (not a policy type itself).
-
-    ``frame``: "robot" or "object" (see the module docstring). The policies normalise inside the
-    model with the statistics of the frame-transformed states.
-    """
-
-    frame: str = "robot"
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        check_frame(self.frame)
 
 
 def state_to_object_frame(state: torch.Tensor) -> torch.Tensor:
@@ -187,7 +168,7 @@ def make_frame_pre_post_processors(
 
     Pre: rename -> batch -> robot-to-policy frame -> device -> normaliser; post: unnormaliser ->
     policy-to-robot frame -> cpu. The policies normalise inside the model with the statistics of the
-    frame-transformed states (:func:`frame_state_stats`), so the normaliser steps use IDENTITY and
+    frame-transformed states (``policies/common/stats.py``), so the normaliser steps use IDENTITY and
     hold no statistics; they are there because ``lerobot-train`` (resume, fine-tuning) overrides
     them by name.
     """
@@ -207,38 +188,3 @@ def make_frame_pre_post_processors(
             steps.to_cpu,
         ],
     )
-
-
-def read_states(meta: LeRobotDatasetMetadata) -> np.ndarray:
-    """All ``observation.state`` rows (N, 11) of a local dataset, in frame-index order; all finite."""
-    from lerobot.datasets.io_utils import load_nested_dataset
-
-    table = load_nested_dataset(meta.root / "data").with_format("numpy")
-    states = np.asarray(table[OBS_STATE], dtype=np.float64)
-    if states.ndim != 2 or states.shape[1] != STATE_DIM:
-        raise ValueError(
-            f"{meta.root}: {OBS_STATE} must have {STATE_DIM} values per frame, got shape {states.shape}"
-        )
-    bad = ~np.isfinite(states)
-    if bad.any():
-        row, dim = np.argwhere(bad)[0]
-        frame, episode = int(table["index"][row]), int(table["episode_index"][row])
-        raise ValueError(
-            f"{meta.root / meta.get_data_file_path(episode)}: frame {frame} (episode {episode}): "
-            f"{OBS_STATE}[{STATE_NAMES[dim]}] is {states[row, dim]}"
-        )
-    return states
-
-
-def frame_state_stats(meta: LeRobotDatasetMetadata, frame: str) -> dict[str, np.ndarray]:
-    """LeRobot-style statistics (mean, std, min, max, quantiles) of the dataset's states in ``frame``.
-
-    Computed over every frame of the dataset, like the dataset's own ``stats.json``.
-    """
-    from lerobot.datasets.compute_stats import get_feature_stats
-
-    check_frame(frame)
-    states = torch.from_numpy(read_states(meta))
-    if frame == "object":
-        states = state_to_object_frame(states)
-    return get_feature_stats(states.numpy(), axis=0, keepdims=False)

@@ -19,13 +19,12 @@ from lerobot_chopsticks.frames import (
     action_from_object_frame,
     action_to_object_frame,
     current_object_position,
-    frame_state_stats,
     make_frame_pre_post_processors,
-    read_states,
     state_from_object_frame,
     state_to_object_frame,
 )
 from lerobot_chopsticks.layout import OBJECT, POS, STATE_NAMES
+from lerobot_chopsticks.policies.common.stats import frame_state_stats, read_states
 from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import NoiseBCConfig
 
 

@@ -17,7 +17,7 @@ from lerobot_chopsticks.policies.bc_knn_ensemble.modeling_bc_knn_ensemble import
     CALIBRATION_QUERIES,
     BCKnnEnsemblePolicy,
 )
-from lerobot_chopsticks.policies.knn.modeling_knn import pose_features
+from lerobot_chopsticks.policies.common.knn import pose_features
 
 FEATURES = {
     "input_features": {OBS_STATE: PolicyFeature(FeatureType.STATE, (11,))},

@@ -13,9 +13,11 @@ from policy_helpers import make_dataset, train_one_epoch
 
 from lerobot_chopsticks.frames import state_to_object_frame
 from lerobot_chopsticks.layout import OBJECT, OPENING, POS, QUAT
-from lerobot_chopsticks.policies.knn.configuration_knn import KnnConfig, KnnSettings
-from lerobot_chopsticks.policies.knn.modeling_knn import KnnIndex, KnnPolicy, pose_features
-from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import rotation_difference
+from lerobot_chopsticks.policies.common.bc import rotation_difference
+from lerobot_chopsticks.policies.common.knn import KnnIndex, pose_features
+from lerobot_chopsticks.policies.common.settings import KnnSettings
+from lerobot_chopsticks.policies.knn.configuration_knn import KnnConfig
+from lerobot_chopsticks.policies.knn.modeling_knn import KnnPolicy
 
 
 @pytest.fixture(scope="module")

@@ -11,14 +11,11 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot.utils.constants import ACTION, OBS_STATE
 from policy_helpers import make_dataset
 
-from lerobot_chopsticks.frames import frame_state_stats
 from lerobot_chopsticks.layout import OPENING, STATE_NAMES
+from lerobot_chopsticks.policies.common.bc import pose_loss, rotation_difference
+from lerobot_chopsticks.policies.common.stats import frame_state_stats
 from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import NoiseBCConfig
-from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import (
-    NoiseBCPolicy,
-    pose_loss,
-    rotation_difference,
-)
+from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import NoiseBCPolicy
 
 FEATURES = {
     "input_features": {OBS_STATE: PolicyFeature(FeatureType.STATE, (11,))},

@@ -10,7 +10,7 @@ import torch
 from torch import nn
 
 from lerobot_chopsticks.noise import inject_state_noise
-from lerobot_chopsticks.policies.mlp import build_mlp
+from lerobot_chopsticks.policies.common.mlp import build_mlp
 
 
 @contextmanager

@@ -1,4 +1,9 @@
-"""What every chopsticks policy config shares: the layout's features, no history, Adam."""
+"""What the chopsticks policy configs share: the layout's features, no history, Adam; and the frame.
+
+:class:`LayoutPolicyConfig` is the base of every chopsticks policy config, :class:`FramePolicyConfig`
+that of the learned ones (``noise_bc``, ``knn``, ``bc_knn_ensemble``), which run in the robot or the
+object frame of :mod:`lerobot_chopsticks.frames`.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +13,7 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
+from lerobot_chopsticks.frames import check_frame
 from lerobot_chopsticks.layout import ACTION_DIM, STATE_DIM
 
 
@@ -55,3 +61,19 @@ class LayoutPolicyConfig(PreTrainedConfig):
                 raise ValueError(
                     f"policy {self.type!r} needs the feature {key!r} of shape ({dim},), got {found}"
                 )
+
+
+@dataclass
+class FramePolicyConfig(LayoutPolicyConfig):
+    """What the learned policies' configs share (not a policy type itself).
+
+    ``frame``: "robot" or "object" (see :mod:`lerobot_chopsticks.frames`). The policies normalise
+    inside the model with the statistics of the frame-transformed states
+    (:func:`lerobot_chopsticks.policies.common.stats.frame_state_stats`).
+    """
+
+    frame: str = "robot"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_frame(self.frame)

@@ -6,9 +6,8 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import PreTrainedConfig
 
-from lerobot_chopsticks.frames import FramePolicyConfig
-from lerobot_chopsticks.policies.knn.configuration_knn import KnnSettings
-from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import BCSettings
+from lerobot_chopsticks.policies.common.settings import BCSettings, KnnSettings
+from lerobot_chopsticks.policies.config_base import FramePolicyConfig
 
 
 @dataclass

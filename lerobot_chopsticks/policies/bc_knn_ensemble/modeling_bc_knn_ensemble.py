@@ -1,7 +1,7 @@
 """``bc_knn_ensemble``: the paper's "decision tree" between BC and k-NN (Sec. II-C, Appendix B).
 
 Its BC part is ``noise_bc``'s network, loss and noise injection, its k-NN part ``knn``'s index,
-features and vote (imported, not copied). One ``lerobot-train`` run builds it: every step trains the
+features and vote: both from the common core (``policies/common/``), which the two policies use too. One ``lerobot-train`` run builds it: every step trains the
 BC network on the batch (with noise) and indexes the batch's frames it has not seen (so the run
 needs at least one epoch); before every checkpoint the index is finalised and ``alpha`` calibrated
 on it (unless fixed).
@@ -25,20 +25,16 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
-from lerobot_chopsticks.frames import frame_state_stats
 from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble import BCKnnEnsembleConfig
-from lerobot_chopsticks.policies.knn.modeling_knn import (
+from lerobot_chopsticks.policies.common.bc import BCNetwork, bc_loss, noise_scales
+from lerobot_chopsticks.policies.common.knn import (
     EPISODE_INDEX_KEY,
     FRAME_INDEX_KEY,
     KnnIndex,
     StateHistory,
     pose_features,
 )
-from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import (
-    BCNetwork,
-    bc_loss,
-    noise_scales,
-)
+from lerobot_chopsticks.policies.common.stats import frame_state_stats
 
 logger = logging.getLogger(__name__)
 
