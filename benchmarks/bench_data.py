@@ -35,11 +35,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from lerobot_chopsticks.cli import main
-from lerobot_chopsticks.data.features import FPS, dataset_features
+from lerobot_chopsticks.data.features import dataset_features
 from lerobot_chopsticks.data.raw import read_raw, write_raw
 from lerobot_chopsticks.data.synthetic import synthetic_trajectory
 from lerobot_chopsticks.data.writer import task_string
-from lerobot_chopsticks.layout import OBJECT
+from lerobot_chopsticks.layout import FPS, OBJECT
 
 PAPER_DEMOS = 500
 OBJECTS = ("cube", "ball20", "ball14")

@@ -134,8 +134,8 @@ def soak_record(steps: int, episode_steps: int, workdir: Path) -> dict:
     from lerobot.scripts import lerobot_record
     from lerobot.teleoperators import make_teleoperator_from_config
 
-    from lerobot_chopsticks.data.features import FPS, ROBOT_TYPE, dataset_features
-    from lerobot_chopsticks.layout import ACTION_NAMES
+    from lerobot_chopsticks.data.features import ROBOT_TYPE, dataset_features
+    from lerobot_chopsticks.layout import ACTION_NAMES, FPS
     from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
     from lerobot_chopsticks.robots.chopsticks.config_chopsticks import ChopsticksRobotConfig
     from lerobot_chopsticks.teleoperators.pose_stream.config_pose_stream import PoseStreamTeleopConfig

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lerobot_chopsticks.data.features import action_hw_features
+from lerobot_chopsticks.layout import action_hw_features
 
 
 class NothingToCalibrate:

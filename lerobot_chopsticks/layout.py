@@ -10,6 +10,10 @@ qw >= 0; the opening is the hinge angle between the sticks (0 = tips together).
 Datasets and the env also give the object position alone (``OBJECT``, ``OBJECT_NAMES``) as
 ``observation.environment_state``, the key LeRobot's ACT and Diffusion Policy read.
 Every module that needs these indices or names imports them from here.
+
+Also here, for the simulation, the robot and the teleoperators alike (no MuJoCo import at module
+level): the control rate, the action's bounds (the workspace box and the opening range), the home
+pose, and the names as LeRobot device features.
 """
 
 from __future__ import annotations
@@ -48,6 +52,45 @@ UNITS: dict[str, str] = {
     **{n: "1 (unit quaternion, w first)" for n in POSE_NAMES[QUAT]},
     POSE_NAMES[OPENING]: "rad",
 }
+
+
+# The paper records and commands at 100 Hz (Appendix A): one action per 1 / FPS s.
+FPS = 100
+# Targets outside this box (tip position, m) are clamped into it.
+WORKSPACE_LOW = np.array([0.25, -0.25, 0.0])
+WORKSPACE_HIGH = np.array([0.70, 0.25, 0.35])
+OPENING_RANGE = (0.0, 0.4)  # rad
+HOME_POSE = np.array([0.42, 0.0, 0.12])  # tip position at home (m)
+HOME_PITCH, HOME_ROLL = 0.7, 0.3  # rad: sticks pointing down-forward, opening plane tilted
+HOME_OPENING = 0.12  # rad
+CAMERA = "front"  # the scene camera of image observations -> "observation.images.front"
+
+
+def orientation_quat(yaw: float, pitch: float, roll: float) -> np.ndarray:
+    """Quaternion (w, x, y, z) of R = Rz(yaw) Ry(pitch) Rx(roll): the sticks' heading, downward pitch, roll."""
+    import mujoco  # here, so that importing the layout stays cheap
+
+    quat = np.empty(4)
+    mujoco.mju_euler2Quat(quat, np.array([yaw, pitch, roll]), "zyx")
+    return quat
+
+
+def home_pose() -> np.ndarray:
+    """The nominal home target pose (8,) of the simulation, where a teleoperator without feedback starts."""
+    return np.array([*HOME_POSE, *orientation_quat(0.0, HOME_PITCH, HOME_ROLL), HOME_OPENING])
+
+
+def observation_hw_features(camera_shape: tuple[int, int, int] | None = None) -> dict[str, type | tuple]:
+    """A robot's ``observation_features``: the 11 named state floats, plus the camera (H, W, 3) if any."""
+    features: dict[str, type | tuple] = dict.fromkeys(STATE_NAMES, float)
+    if camera_shape is not None:
+        features[CAMERA] = tuple(camera_shape)
+    return features
+
+
+def action_hw_features() -> dict[str, type]:
+    """A robot's ``action_features``: the 8 named target-pose floats."""
+    return dict.fromkeys(ACTION_NAMES, float)
 
 
 def canonicalize_quat(q: np.ndarray) -> np.ndarray:

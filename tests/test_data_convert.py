@@ -19,7 +19,6 @@ from lerobot.datasets import LeRobotDataset
 
 from lerobot_chopsticks.cli import main
 from lerobot_chopsticks.data import writer
-from lerobot_chopsticks.data.features import FPS
 from lerobot_chopsticks.data.raw import write_raw
 from lerobot_chopsticks.data.synthetic import synthetic_trajectory
 from lerobot_chopsticks.data.writer import (
@@ -29,7 +28,7 @@ from lerobot_chopsticks.data.writer import (
     task_string,
     write_dataset,
 )
-from lerobot_chopsticks.layout import ACTION_NAMES, OBJECT, OBJECT_NAMES, QUAT, STATE_NAMES
+from lerobot_chopsticks.layout import ACTION_NAMES, FPS, OBJECT, OBJECT_NAMES, QUAT, STATE_NAMES
 
 REPO = "tester/chopsticks_ball14"
 

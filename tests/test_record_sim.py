@@ -13,8 +13,8 @@ from lerobot.scripts import lerobot_record, lerobot_replay, lerobot_rollout, ler
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
 from lerobot_chopsticks.cli import main as cli_main
-from lerobot_chopsticks.data.features import FPS, ROBOT_TYPE, dataset_features
-from lerobot_chopsticks.layout import ACTION_NAMES, OBJECT, POSE, STATE_NAMES
+from lerobot_chopsticks.data.features import ROBOT_TYPE, dataset_features
+from lerobot_chopsticks.layout import ACTION_NAMES, FPS, OBJECT, POSE, STATE_NAMES
 from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import ChopsticksRobotConfig
 from lerobot_chopsticks.teleoperators.pose_stream.protocol import encode_message

@@ -7,13 +7,17 @@ import pytest
 from lerobot.robots import make_robot_from_config
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
-from lerobot_chopsticks.data.features import (
+from lerobot_chopsticks.data.features import dataset_features
+from lerobot_chopsticks.layout import (
+    ACTION_NAMES,
     CAMERA,
+    OBJECT,
+    OPENING,
+    POSE,
+    STATE_NAMES,
     action_hw_features,
-    dataset_features,
     observation_hw_features,
 )
-from lerobot_chopsticks.layout import ACTION_NAMES, OBJECT, OPENING, POSE, STATE_NAMES
 from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET, ChopsticksRobotConfig
 

@@ -9,15 +9,22 @@ from lerobot.processor.converters import robot_action_observation_to_transition,
 from lerobot.teleoperators import make_teleoperator_from_config
 from lerobot.teleoperators.utils import TeleopEvents
 
-from lerobot_chopsticks.data.features import action_hw_features, dataset_features
-from lerobot_chopsticks.layout import ACTION_NAMES, OBJECT_NAMES, OPENING
+from lerobot_chopsticks.data.features import dataset_features
+from lerobot_chopsticks.layout import (
+    ACTION_NAMES,
+    OBJECT_NAMES,
+    OPENING,
+    OPENING_RANGE,
+    WORKSPACE_HIGH,
+    action_hw_features,
+    home_pose,
+)
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET
-from lerobot_chopsticks.sim.env import OPENING_RANGE, WORKSPACE_HIGH
 from lerobot_chopsticks.teleoperators.ee_delta.config_ee_delta import (
     ChopsticksGamepadTeleopConfig,
     ChopsticksKeyboardTeleopConfig,
 )
-from lerobot_chopsticks.teleoperators.ee_delta.delta_to_pose import DeltaToPoseTarget, home_pose
+from lerobot_chopsticks.teleoperators.ee_delta.delta_to_pose import DeltaToPoseTarget
 from lerobot_chopsticks.teleoperators.ee_delta.ee_delta import (
     ChopsticksGamepadTeleop,
     ChopsticksKeyboardTeleop,

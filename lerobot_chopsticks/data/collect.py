@@ -223,8 +223,8 @@ def successful_trajectories(
     results: Iterator[EpisodeResult], episodes: int, dropped: Counter, on_result=None
 ) -> Iterator[Trajectory]:
     """The first ``episodes`` successful, valid trajectories; counts the others in ``dropped``."""
-    from lerobot_chopsticks.data.features import FPS
     from lerobot_chopsticks.data.trajectory import validate_trajectory
+    from lerobot_chopsticks.layout import FPS
 
     kept = 0
     for result in results:

@@ -57,10 +57,10 @@ def load_trajectories(
     timestamp_tolerance_s: float = DEFAULT_TIMESTAMP_TOLERANCE_S,
 ) -> tuple[list[Trajectory], list[RawDataError]]:
     """Read and validate every file; return the valid trajectories and one error per invalid file."""
-    from lerobot_chopsticks.data.features import FPS
     from lerobot_chopsticks.data.raw import read_raw
     from lerobot_chopsticks.data.trajectory import check_collection, validate_trajectory
     from lerobot_chopsticks.data.writer import task_string
+    from lerobot_chopsticks.layout import FPS
 
     valid: list[Trajectory] = []
     errors: list[RawDataError] = []

@@ -1,37 +1,22 @@
 """The dataset's features, built the way ``lerobot-record`` builds them, in one place.
 
 ``lerobot-record --robot.type=chopsticks`` turns the robot's ``observation_features`` /
-``action_features`` into dataset features with ``hw_to_dataset_features``; collection and
-conversion call :func:`dataset_features`, which does exactly that with the names from
-``layout.py``, so recorded, collected and converted data share one schema and can be mixed.
+``action_features`` (``layout.observation_hw_features`` / ``layout.action_hw_features``) into
+dataset features with ``hw_to_dataset_features``; collection and conversion call
+:func:`dataset_features`, which does exactly that with the names from ``layout.py``, so recorded, collected and converted data share one schema and can be mixed.
 Beside the paper's 11-D ``observation.state`` the datasets carry the object position again as
 ``observation.environment_state``: LeRobot's ACT and Diffusion Policy need an image or that key.
 ``lerobot-record`` cannot build it (it folds every float into ``observation.state``), so its
 recordings get it from ``lerobot-chopsticks upgrade`` (``data/upgrade.py``).
-Cheap to import (robot configs import it): LeRobot's feature utilities, which pull in torch,
+Cheap to import: LeRobot's feature utilities, which pull in torch,
 are imported when :func:`dataset_features` runs.
 """
 
 from __future__ import annotations
 
-from lerobot_chopsticks.layout import ACTION_NAMES, OBJECT_NAMES, STATE_NAMES
+from lerobot_chopsticks.layout import OBJECT_NAMES, action_hw_features, observation_hw_features
 
-FPS = 100  # the paper records and commands at 100 Hz (Appendix A)
 ROBOT_TYPE = "chopsticks"
-CAMERA = "front"  # the scene camera rendered by --video -> "observation.images.front"
-
-
-def observation_hw_features(camera_shape: tuple[int, int, int] | None = None) -> dict[str, type | tuple]:
-    """A robot's ``observation_features``: the 11 named state floats, plus the camera (H, W, 3) if any."""
-    features: dict[str, type | tuple] = dict.fromkeys(STATE_NAMES, float)
-    if camera_shape is not None:
-        features[CAMERA] = tuple(camera_shape)
-    return features
-
-
-def action_hw_features() -> dict[str, type]:
-    """A robot's ``action_features``: the 8 named target-pose floats."""
-    return dict.fromkeys(ACTION_NAMES, float)
 
 
 def environment_state_feature() -> dict:

@@ -36,9 +36,9 @@ import pyarrow.parquet as pq
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.utils.constants import ACTION, DEFAULT_FEATURES, OBS_ENV_STATE, OBS_STATE
 
-from lerobot_chopsticks.data.features import CAMERA, FPS, ROBOT_TYPE, dataset_features
+from lerobot_chopsticks.data.features import ROBOT_TYPE, dataset_features
 from lerobot_chopsticks.data.trajectory import EpisodeInfo, Trajectory
-from lerobot_chopsticks.layout import OBJECT
+from lerobot_chopsticks.layout import CAMERA, FPS, OBJECT
 
 IMAGE_KEY = f"observation.images.{CAMERA}"
 EPISODES_DIR = "meta/episodes"

@@ -152,10 +152,10 @@ def train(out: Path, args: argparse.Namespace, round_index: int, pool: ProcessPo
 def rollout(out: Path, args: argparse.Namespace, round_index: int) -> dict:
     """Roll out the agent of the previous round, label its states, append them to a copy of the
     previous aggregate."""
-    from lerobot_chopsticks.data.features import FPS
     from lerobot_chopsticks.data.trajectory import validate_trajectory
     from lerobot_chopsticks.data.writer import write_dataset
     from lerobot_chopsticks.envs import ChopsticksEnvConfig
+    from lerobot_chopsticks.layout import FPS
     from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS, run_eval_policy
 
     env_cfg = ChopsticksEnvConfig(task=args.task, placement="random", episode_length=args.episode_length)

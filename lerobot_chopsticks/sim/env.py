@@ -21,6 +21,17 @@ import mujoco
 import numpy as np
 
 from lerobot_chopsticks import layout
+from lerobot_chopsticks.layout import (
+    FPS,
+    HOME_OPENING,
+    HOME_PITCH,
+    HOME_POSE,
+    HOME_ROLL,
+    OPENING_RANGE,
+    WORKSPACE_HIGH,
+    WORKSPACE_LOW,
+    orientation_quat,
+)
 from lerobot_chopsticks.sim.kinematics import Kinematics
 from lerobot_chopsticks.sim.scene import (
     ARM_JOINTS,
@@ -32,19 +43,11 @@ from lerobot_chopsticks.sim.scene import (
     plate_from_model,
 )
 
-FPS = 100
 SUBSTEPS = 5  # 2 ms physics steps per action
 LIFT_HEIGHT = 0.03  # m above the resting height
 HOLD_TIME = 1.0  # s
 PLACEMENT_MARGIN = 0.02  # m between a random placement and the plate's edge
-HOME_POSE = np.array([0.42, 0.0, 0.12])  # tip position at home (m)
-HOME_PITCH, HOME_ROLL = 0.7, 0.3  # rad: sticks pointing down-forward, opening plane tilted
-HOME_OPENING = 0.12  # rad
 HOME_JITTER = 0.02  # rad, std of the seeded perturbation of the home joints
-OPENING_RANGE = (0.0, 0.4)  # rad
-# Targets outside this box (tip position, m) are clamped into it.
-WORKSPACE_LOW = np.array([0.25, -0.25, 0.0])
-WORKSPACE_HIGH = np.array([0.70, 0.25, 0.35])
 _INSTABILITY_WARNINGS = [
     int(w)
     for w in (
@@ -53,13 +56,6 @@ _INSTABILITY_WARNINGS = [
         mujoco.mjtWarning.mjWARN_BADQACC,
     )
 ]
-
-
-def orientation_quat(yaw: float, pitch: float, roll: float) -> np.ndarray:
-    """Quaternion (w, x, y, z) of R = Rz(yaw) Ry(pitch) Rx(roll): the sticks' heading, downward pitch, roll."""
-    quat = np.empty(4)
-    mujoco.mju_euler2Quat(quat, np.array([yaw, pitch, roll]), "zyx")
-    return quat
 
 
 class ChopsticksEnv(gym.Env):

@@ -22,8 +22,9 @@ import mujoco
 import numpy as np
 
 from lerobot_chopsticks import layout
+from lerobot_chopsticks.layout import OPENING_RANGE, orientation_quat
 from lerobot_chopsticks.objects import object_spec
-from lerobot_chopsticks.sim.env import LIFT_HEIGHT, OPENING_RANGE, orientation_quat
+from lerobot_chopsticks.sim.env import LIFT_HEIGHT
 from lerobot_chopsticks.sim.scene import STICK_RADIUS
 
 STICK_LENGTH = 0.2175  # m, hinge to tip, for the opening-to-aperture conversion

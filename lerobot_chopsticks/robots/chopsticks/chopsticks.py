@@ -21,9 +21,15 @@ from lerobot.lerobot_types import RobotAction, RobotObservation
 from lerobot.robots.robot import Robot
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
-from lerobot_chopsticks.data.features import CAMERA, FPS, action_hw_features, observation_hw_features
 from lerobot_chopsticks.devices import NothingToCalibrate
-from lerobot_chopsticks.layout import ACTION_NAMES, STATE_NAMES
+from lerobot_chopsticks.layout import (
+    ACTION_NAMES,
+    CAMERA,
+    FPS,
+    STATE_NAMES,
+    action_hw_features,
+    observation_hw_features,
+)
 
 from .config_chopsticks import SCENE_RESET, ChopsticksRobotConfig
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 from lerobot.robots.config import RobotConfig
 
-from lerobot_chopsticks.data.features import FPS
+from lerobot_chopsticks.layout import FPS
 
 BACKENDS = ("sim",)
 # Optional action key (not an action feature, so never recorded): a truthy value asks the sim

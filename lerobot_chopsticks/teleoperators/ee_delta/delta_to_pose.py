@@ -18,26 +18,18 @@ from lerobot.configs import PipelineFeatureType, PolicyFeature
 from lerobot.lerobot_types import RobotAction
 from lerobot.processor import ProcessorStepRegistry, RobotActionProcessorStep, TransitionKey
 
-from lerobot_chopsticks.layout import ACTION_NAMES, OPENING, POS
-from lerobot_chopsticks.sim.env import (
-    HOME_OPENING,
-    HOME_PITCH,
-    HOME_POSE,
-    HOME_ROLL,
+from lerobot_chopsticks.layout import (
+    ACTION_NAMES,
+    OPENING,
     OPENING_RANGE,
+    POS,
     WORKSPACE_HIGH,
     WORKSPACE_LOW,
-    orientation_quat,
 )
 
 DELTA_KEYS = ("delta_x", "delta_y", "delta_z")
 GRIPPER_KEY = "gripper"
 GRIPPER_STAY = 1.0
-
-
-def home_pose() -> np.ndarray:
-    """The simulation's nominal home target pose (8,), where a teleoperator without feedback starts."""
-    return np.array([*HOME_POSE, *orientation_quat(0.0, HOME_PITCH, HOME_ROLL), HOME_OPENING])
 
 
 @ProcessorStepRegistry.register("chopsticks_delta_to_pose_target")

@@ -20,6 +20,7 @@ from lerobot.teleoperators.utils import TeleopEvents
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
 from lerobot_chopsticks.devices import PoseTargetTeleop
+from lerobot_chopsticks.layout import home_pose
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import SCENE_RESET
 
 from .config_ee_delta import (
@@ -27,7 +28,7 @@ from .config_ee_delta import (
     ChopsticksKeyboardTeleopConfig,
     EEDeltaTeleopConfig,
 )
-from .delta_to_pose import DeltaToPoseTarget, home_pose
+from .delta_to_pose import DeltaToPoseTarget
 
 
 class EEDeltaTeleop(PoseTargetTeleop, Teleoperator):
