@@ -178,4 +178,6 @@ def _rotate(quat: np.ndarray, vec: np.ndarray) -> np.ndarray:
 
 
 def _conjugate(quat: np.ndarray) -> np.ndarray:
-    return np.array([quat[0], -quat[1], -quat[2], -quat[3]])
+    out = np.empty(4)
+    mujoco.mju_negQuat(out, np.asarray(quat, dtype=np.float64))
+    return out
