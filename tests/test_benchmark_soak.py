@@ -5,6 +5,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # end-to-end runs, left out of the fast set (README)
+
 SOAK = Path(__file__).parent.parent / "benchmarks" / "soak.py"
 
 

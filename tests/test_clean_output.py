@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # end-to-end runs, left out of the fast set (README)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

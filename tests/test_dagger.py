@@ -31,6 +31,7 @@ def shadow_labels(states: np.ndarray) -> np.ndarray:
     return np.array([expert.act(s) for s in states])
 
 
+@pytest.mark.slow
 def test_the_aggregate_holds_the_demos_and_the_rollouts_labelled_by_the_expert(tiny_run):
     demos = read_episode_infos(data_dir(tiny_run, 0))
     infos = read_episode_infos(data_dir(tiny_run, 1))
@@ -48,6 +49,7 @@ def test_the_aggregate_holds_the_demos_and_the_rollouts_labelled_by_the_expert(t
         np.testing.assert_allclose(actions, shadow_labels(states.astype(np.float64)), rtol=0, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_a_rerun_skips_the_finished_rounds_and_prints_them(tiny_run, capsys):
     before = {p.name: p.stat().st_mtime_ns for p in (tiny_run / "stages").glob("*.json")}
     assert sorted(before) == ["demos.json", "rollout__1.json", "train__0.json", "train__1.json"]
@@ -64,6 +66,7 @@ def test_a_rerun_skips_the_finished_rounds_and_prints_them(tiny_run, capsys):
     )
 
 
+@pytest.mark.slow
 def test_other_settings_in_the_same_directory_are_refused(tiny_run, capsys):
     assert dagger(tiny_run, *TINY[:-1], "50") == 2
     assert "--episode-length 40 -> 50" in capsys.readouterr().err

@@ -81,6 +81,7 @@ PARSE_AND_STOP = """
 """
 
 
+@pytest.mark.slow  # a LeRobot CLI's start-up in a fresh interpreter
 @pytest.mark.parametrize("discover", [False, True])
 def test_lerobot_eval_parses_to_our_classes(tmp_path, discover):
     argv = ["--env.type=chopsticks", "--env.task=ball14", "--policy.type=chopsticks_expert"]
@@ -94,6 +95,7 @@ def test_lerobot_eval_parses_to_our_classes(tmp_path, discover):
     assert run_python(code, tmp_path)  # the policy config parsed (its device is asked first)
 
 
+@pytest.mark.slow
 def test_lerobot_eval_reports_a_bad_env_field_before_any_work(tmp_path):
     argv = ["--env.type=chopsticks", "--env.placement=bogus", "--policy.type=chopsticks_expert"]
     code = PARSE_AND_STOP.format(script="lerobot_eval", stop_at="make_env", argv=argv)
@@ -109,6 +111,7 @@ def test_lerobot_eval_reports_a_bad_env_field_before_any_work(tmp_path):
     assert errors[0] == "ValueError: env.placement must be one of random, grid; got 'bogus'", errors
 
 
+@pytest.mark.slow
 def test_lerobot_train_parses_our_policy(tmp_path):
     argv = [
         "--policy.type=noise_bc",

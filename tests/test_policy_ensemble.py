@@ -12,7 +12,11 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot.utils.constants import ACTION, OBS_STATE
 from policy_helpers import make_dataset, train_one_epoch
 
-from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble import BCKnnEnsembleConfig
+from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble import (
+    BCKnnEnsembleConfig,
+    EnsembleBCSettings,
+    EnsembleKnnSettings,
+)
 from lerobot_chopsticks.policies.bc_knn_ensemble.modeling_bc_knn_ensemble import (
     CALIBRATION_QUERIES,
     BCKnnEnsemblePolicy,
@@ -130,11 +134,28 @@ def test_reports_per_episode_how_often_it_used_knn(trained, dataset, caplog):
         policy.config.alpha = None
 
 
-def test_alpha_and_calibration_settings_are_checked():
-    with pytest.raises(ValueError, match="alpha_quantile"):
-        BCKnnEnsembleConfig(alpha_quantile=0.0)
-    with pytest.raises(ValueError, match="alpha"):
-        BCKnnEnsembleConfig(alpha=-1.0)
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"frame": "world"}, r"^frame must be one of \('robot', 'object'\), got 'world'$"),
+        ({"bc": EnsembleBCSettings(noise_fraction=1.5)}, r"^noise_fraction must be in \[0, 1\], got 1\.5$"),
+        ({"knn": EnsembleKnnSettings(k=0)}, r"^k must be >= 1, got 0$"),
+        ({"knn": EnsembleKnnSettings(object_weight=-1.0)}, r"^object_weight must be >= 0, got -1\.0$"),
+        ({"alpha": -1.0}, r"^alpha must be >= 0 or None \(calibrate\), got -1\.0$"),
+        ({"alpha_quantile": 0.0}, r"^alpha_quantile must be in \(0, 1\], got 0\.0$"),
+        ({"alpha_quantile": 1.5}, r"^alpha_quantile must be in \(0, 1\], got 1\.5$"),
+        ({"alpha_holdout_fraction": 0.0}, r"^alpha_holdout_fraction must be in \(0, 1\), got 0\.0$"),
+        ({"alpha_holdout_fraction": 1.0}, r"^alpha_holdout_fraction must be in \(0, 1\), got 1\.0$"),
+    ],
+)
+def test_config_settings_are_checked(settings, message):
+    """Every check of the config (its frame, BC part, k-NN part, alpha, alpha's calibration)."""
+    with pytest.raises(ValueError, match=message):
+        BCKnnEnsembleConfig(**settings)
+
+
+def test_config_accepts_the_bounds():
+    BCKnnEnsembleConfig(alpha=0.0, alpha_quantile=1.0, alpha_holdout_fraction=0.5)
 
 
 def test_calibration_needs_two_episodes():

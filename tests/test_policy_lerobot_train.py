@@ -88,6 +88,7 @@ def checkpoints(dataset, tmp_path_factory):
     return {name: out / name / "checkpoints" / "last" / "pretrained_model" for name in TRAINED}
 
 
+@pytest.mark.slow
 def test_lerobot_train_writes_checkpoints_with_the_whole_index(dataset, checkpoints):
     for name, path in checkpoints.items():
         assert {
@@ -107,6 +108,7 @@ def test_lerobot_train_writes_checkpoints_with_the_whole_index(dataset, checkpoi
     assert math.isfinite(load_file(checkpoints["ensemble"] / "model.safetensors")["calibrated_alpha"].item())
 
 
+@pytest.mark.slow
 def test_lerobot_eval_runs_the_checkpoints_in_the_chopsticks_env(checkpoints, tmp_path):
     pytest.importorskip("lerobot_chopsticks.envs.configuration_chopsticks")
     runs = [
@@ -131,6 +133,7 @@ def test_lerobot_eval_runs_the_checkpoints_in_the_chopsticks_env(checkpoints, tm
     assert "bc_knn_ensemble episode (env 0): k-NN on" in log
 
 
+@pytest.mark.slow
 def test_lerobot_policies_train_on_a_written_dataset_and_evaluate_in_the_env(tmp_path):
     """ACT and Diffusion Policy from configs/ on a dataset as collect/convert write it: its
     environment_state is the input they need beside the state, and the env provides it."""

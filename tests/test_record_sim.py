@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 import torch
+from lerobot.configs import PreTrainedConfig
 from lerobot.datasets import LeRobotDataset
 from lerobot.policies import make_policy, make_policy_config, make_pre_post_processors
 from lerobot.scripts import lerobot_record, lerobot_replay, lerobot_rollout, lerobot_teleoperate
@@ -14,10 +15,13 @@ from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
 from lerobot_chopsticks.cli import main as cli_main
 from lerobot_chopsticks.data.features import ROBOT_TYPE, dataset_features
-from lerobot_chopsticks.layout import ACTION_NAMES, FPS, OBJECT, POSE, STATE_NAMES
+from lerobot_chopsticks.layout import ACTION_NAMES, FPS, OBJECT, POS, POSE, STATE_NAMES
+from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import NoiseBCPolicy
 from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
 from lerobot_chopsticks.robots.chopsticks.config_chopsticks import ChopsticksRobotConfig
 from lerobot_chopsticks.teleoperators.pose_stream.protocol import encode_message
+
+pytestmark = pytest.mark.slow  # end-to-end runs, left out of the fast set (README)
 
 SEED = 5
 REPO_ID = "local/chopsticks_teleop"
@@ -163,9 +167,10 @@ def test_teleoperate_runs(tmp_path, monkeypatch):
 
 
 def train_briefly(dataset: LeRobotDataset, out_dir, steps: int = 3):
-    """A noise_bc policy fitted for a few steps on ``dataset``, saved the way lerobot-train saves it."""
+    """A noise_bc policy (object frame, so that the post-processor has work to do) fitted for a few
+    steps on ``dataset``, saved the way lerobot-train saves it."""
     torch.manual_seed(0)
-    config = make_policy_config("noise_bc", device="cpu", push_to_hub=False)
+    config = make_policy_config("noise_bc", device="cpu", push_to_hub=False, frame="object")
     policy = make_policy(config, ds_meta=dataset.meta)
     preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=dataset.meta.stats)
     batch = preprocessor(next(iter(torch.utils.data.DataLoader(dataset, batch_size=len(dataset)))))
@@ -181,23 +186,22 @@ def train_briefly(dataset: LeRobotDataset, out_dir, steps: int = 3):
     return out_dir
 
 
-# LeRobot 0.6.1's rollout (rollout/context.py) passes only the robot features whose names end in
-# ".pos" or ".vel" to the policy; with other names the policy gets no observation.state.
-ROLLOUT_NAMES_SUPPORTED = all(name.endswith((".pos", ".vel")) for name in STATE_NAMES)
-
-
-@pytest.mark.xfail(
-    not ROLLOUT_NAMES_SUPPORTED,
-    reason="lerobot-rollout 0.6.1 drops state/action features not named '*.pos'/'*.vel'",
-    raises=ValueError,
-    strict=True,
-)
 def test_rollout_runs_a_trained_policy_on_the_sim_robot(recorded, tmp_path, monkeypatch):
+    """Every action lerobot-rollout sends is post(policy(pre(observation))) of the observation
+    before it. (LeRobot 0.6.1's rollout passes the policy only the robot features named "*.pos" /
+    "*.vel", which all of layout.py's names are.)"""
     policy_dir = train_briefly(recorded, tmp_path / "policy")
-    sent = []
-    send_action = ChopsticksRobot.send_action
+    observations, sent = [], []
+    get_observation, send_action = ChopsticksRobot.get_observation, ChopsticksRobot.send_action
     monkeypatch.setattr(
-        ChopsticksRobot, "send_action", lambda self, a: sent.append(a) or send_action(self, a)
+        ChopsticksRobot,
+        "get_observation",
+        lambda self: observations.append(get_observation(self)) or observations[-1],
+    )
+    monkeypatch.setattr(
+        ChopsticksRobot,
+        "send_action",
+        lambda self, a: sent.append((observations[-1], dict(a))) or send_action(self, a),
     )
     args = [
         *robot_args(tmp_path),
@@ -210,5 +214,20 @@ def test_rollout_runs_a_trained_policy_on_the_sim_robot(recorded, tmp_path, monk
     ]
     run_cli(monkeypatch, lerobot_rollout, args)
     assert len(sent) >= 5
-    assert all(set(action) == set(ACTION_NAMES) for action in sent)
-    assert np.isfinite([list(action.values()) for action in sent]).all()
+    assert all(set(action) == set(ACTION_NAMES) for _, action in sent)
+
+    config = PreTrainedConfig.from_pretrained(policy_dir)
+    policy = NoiseBCPolicy.from_pretrained(policy_dir).eval()
+    pre, post = make_pre_post_processors(config, pretrained_path=str(policy_dir))
+    for observation, action in sent:
+        state = torch.tensor([[observation[name] for name in STATE_NAMES]], dtype=torch.float32)
+        with torch.no_grad():
+            raw = policy.select_action(pre({OBS_STATE: state}))
+            expected = post(raw.clone())[0].numpy()
+        sent_values = np.array([action[name] for name in ACTION_NAMES])
+        np.testing.assert_allclose(sent_values, expected, rtol=0, atol=1e-6)
+        # Independently of the post-processor: the policy's target is relative to the object, and
+        # the robot got it back in the robot frame (the current object position added).
+        in_robot_frame = raw[0].clone()
+        in_robot_frame[POS] += state[0, OBJECT]
+        np.testing.assert_allclose(sent_values, in_robot_frame.numpy(), rtol=1e-6, atol=1e-6)

@@ -19,6 +19,7 @@ def tiny_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_tiny_run_writes_table_1_with_every_row_and_object(tiny_run):
     rows = json.loads((tiny_run / "table_1.json").read_text())["first_pass"]
     assert [r["agent"] for r in rows] == [key for key, _ in ROWS]
@@ -33,6 +34,7 @@ def test_tiny_run_writes_table_1_with_every_row_and_object(tiny_run):
     assert set(shift) == {key for key, _ in ROWS} and all(set(v) == set(OBJECTS) for v in shift.values())
 
 
+@pytest.mark.slow
 def test_a_resumed_run_skips_finished_stages(tiny_run):
     records = sorted((tiny_run / "stages").glob("*.json"))
     assert len(records) == len(OBJECTS) * (1 + 6 + len(ROWS)) + 1  # collect, train, eval, report

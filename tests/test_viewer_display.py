@@ -19,6 +19,8 @@ import pytest
 
 from lerobot_chopsticks.layout import ACTION_NAMES
 
+pytestmark = pytest.mark.slow  # end-to-end runs, left out of the fast set (README)
+
 TIMEOUT_S = 60  # bound of every wait on a child process
 VIEWER_TITLE = "MuJoCo"  # MuJoCo's viewer names its window "MuJoCo : <model>"
 
