@@ -1,8 +1,8 @@
 """Raw demonstration files, one trajectory per file: ``.npz``, ``.csv`` and ``.parquet``.
 
 The layouts are specified in docs/DATA.md. Every format carries the same named columns:
-``timestamp``, the 11 state columns (``tip.x`` ... ``object.z``), the 8 action columns
-(``action.tip.x`` ... ``action.opening``) and optional constant metadata columns
+``timestamp``, the 11 state columns (``tip_x.pos`` ... ``object_z.pos``), the 8 action columns
+(``action.tip_x.pos`` ... ``action.opening.pos``) and optional constant metadata columns
 (``trajectory_id``, ``object``, ``placement``, ``seed``, ``success``, ``model_error_seed``).
 A ``.npz`` may instead hold the stacked arrays ``observation.state`` (N, 11), ``action`` (N, 8)
 and ``timestamp`` (N,). Readers raise RawDataError naming the file, row and field; the

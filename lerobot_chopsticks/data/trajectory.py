@@ -2,7 +2,7 @@
 anything is written (shared by ``collect`` and ``convert``).
 
 Errors name the file (``source``), the row (0-based frame index) and the field (the raw column
-name, e.g. ``quat.w`` or ``action.tip.x``; see docs/DATA.md).
+name, e.g. ``quat_w.pos`` or ``action.tip_x.pos``; see docs/DATA.md).
 """
 
 from __future__ import annotations
