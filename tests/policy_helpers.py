@@ -14,7 +14,8 @@ import torch
 from lerobot.datasets import LeRobotDataset
 from scipy.spatial.transform import Rotation
 
-from lerobot_chopsticks.layout import ACTION_NAMES, POSE, STATE_NAMES, canonicalize_quat
+from lerobot_chopsticks.data.features import environment_state_feature
+from lerobot_chopsticks.layout import ACTION_NAMES, OBJECT, POSE, STATE_NAMES, canonicalize_quat
 
 FPS = 100
 
@@ -51,25 +52,35 @@ def synthetic_episodes(
     return [synthetic_episode(rng, length) for _ in range(n_episodes)]
 
 
-def features() -> dict:
-    return {
+def features(environment_state: bool = False) -> dict:
+    found = {
         "observation.state": {"dtype": "float32", "shape": (len(STATE_NAMES),), "names": list(STATE_NAMES)},
         "action": {"dtype": "float32", "shape": (len(ACTION_NAMES),), "names": list(ACTION_NAMES)},
     }
+    if environment_state:
+        found["observation.environment_state"] = environment_state_feature()
+    return found
 
 
-def make_dataset(root: Path, n_episodes: int = 4, length: int = 60, seed: int = 0) -> LeRobotDataset:
-    """A finalised local LeRobotDataset ``test/chopsticks_synthetic`` at ``root``."""
-    dataset = LeRobotDataset.create("test/chopsticks_synthetic", FPS, features(), root=root, use_videos=False)
+def make_dataset(
+    root: Path, n_episodes: int = 4, length: int = 60, seed: int = 0, environment_state: bool = False
+) -> LeRobotDataset:
+    """A finalised local LeRobotDataset ``test/chopsticks_synthetic`` at ``root``; with
+    ``environment_state``, also ``observation.environment_state`` (the object position, as the
+    collected datasets carry it for LeRobot's ACT and Diffusion Policy)."""
+    dataset = LeRobotDataset.create(
+        "test/chopsticks_synthetic", FPS, features(environment_state), root=root, use_videos=False
+    )
     for states, actions in synthetic_episodes(n_episodes, length, seed):
         for state, action in zip(states, actions, strict=True):
-            dataset.add_frame(
-                {
-                    "observation.state": state.astype(np.float32),
-                    "action": action.astype(np.float32),
-                    "task": "pick",
-                }
-            )
+            frame = {
+                "observation.state": state.astype(np.float32),
+                "action": action.astype(np.float32),
+                "task": "pick",
+            }
+            if environment_state:
+                frame["observation.environment_state"] = state[OBJECT].astype(np.float32)
+            dataset.add_frame(frame)
         dataset.save_episode()
     dataset.finalize()
     return LeRobotDataset("test/chopsticks_synthetic", root=root)
