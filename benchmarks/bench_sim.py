@@ -27,7 +27,7 @@ import mujoco
 import numpy as np
 
 from lerobot_chopsticks.objects import OBJECTS
-from lerobot_chopsticks.sim.env import FPS, SUBSTEPS, ChopsticksEnv, orientation_quat
+from lerobot_chopsticks.sim.env import FPS, ChopsticksEnv, orientation_quat
 from lerobot_chopsticks.sim.expert import ScriptedExpert
 from lerobot_chopsticks.sim.kinematics import Kinematics
 from lerobot_chopsticks.sim.scene import plate_of
@@ -41,8 +41,8 @@ def bench_step(steps: int, reps: int, seed: int = 12) -> tuple[dict, list[tuple]
     """Time env.step along expert episodes against its floors, ``reps`` times in one process.
 
     Each repetition runs ``steps`` env steps with the expert's actions, then the floors on the
-    same model: bare ``mj_step`` x SUBSTEPS replaying the controls env.step set (the same
-    physics, contacts included), and bare ``mj_step`` x SUBSTEPS from the reset state with
+    same model: bare ``mj_step`` x env.substeps replaying the controls env.step set (the same
+    physics, contacts included), and bare ``mj_step`` x env.substeps from the reset state with
     the controls left alone (the arm holding still: the issue's floor). Times are wall clock
     and this thread's CPU time (which leaves out the time other jobs of a loaded machine take
     the core); each figure is the median over the repetitions, each ratio the median of the
@@ -89,14 +89,14 @@ def bench_step(steps: int, reps: int, seed: int = 12) -> tuple[dict, list[tuple]
             for ctrl in controls:
                 t0 = {c: f() for c, f in clocks.items()}
                 data.ctrl[:] = ctrl
-                for _ in range(SUBSTEPS):
+                for _ in range(env.substeps):
                     mujoco.mj_step(env.model, data)
                 for c, f in clocks.items():
                     row[f"replay_{c}"] += f() - t0[c]
         env.reset(seed=seed)
         mujoco.mj_copyData(data, env.model, env.data)
         t0 = {c: f() for c, f in clocks.items()}
-        for _ in range(steps * SUBSTEPS):
+        for _ in range(steps * env.substeps):
             mujoco.mj_step(env.model, data)
         for c, f in clocks.items():
             row[f"still_{c}"] += f() - t0[c]
@@ -108,7 +108,7 @@ def bench_step(steps: int, reps: int, seed: int = 12) -> tuple[dict, list[tuple]
     def median_ratio(num: str, den: str) -> float:
         return float(np.median([row[num] / row[den] for row in rows]))
 
-    result = {"steps": steps, "reps": reps}
+    result = {"steps": steps, "reps": reps, "substeps": env.substeps}
     for c in clocks:
         result[c] = {
             "env_step_us": 1e6 * median(f"step_{c}") / steps,
@@ -250,8 +250,16 @@ def print_report(report: dict) -> None:
     print("                                   wall us   cpu us   floor / figure (wall, cpu)")
     for name, key, floor in (
         ("env.step", "env_step_us", None),
-        (f"  floor: bare mj_step x{SUBSTEPS}, replayed", "replay_mj_step_x5_us", "replay_over_env_step"),
-        (f"  floor: bare mj_step x{SUBSTEPS}, arm still", "still_mj_step_x5_us", "still_over_env_step"),
+        (
+            f"  floor: bare mj_step x{step['substeps']}, replayed",
+            "replay_mj_step_x5_us",
+            "replay_over_env_step",
+        ),
+        (
+            f"  floor: bare mj_step x{step['substeps']}, arm still",
+            "still_mj_step_x5_us",
+            "still_over_env_step",
+        ),
         ("expert.act (target <= 50 us)", "expert_act_us", None),
     ):
         wall, cpu = step["wall"][key], step["cpu"][key]

@@ -12,8 +12,8 @@ import pytest
 
 from lerobot_chopsticks import layout
 from lerobot_chopsticks.sim.env import FPS, HOLD_TIME, LIFT_HEIGHT, ChopsticksEnv, orientation_quat
-from lerobot_chopsticks.sim.expert import SQUEEZE, STICK_LENGTH
-from lerobot_chopsticks.sim.scene import ARM_JOINTS, STICK_RADIUS
+from lerobot_chopsticks.sim.expert import SQUEEZE
+from lerobot_chopsticks.sim.scene import ARM_JOINTS, sticks
 
 HOLD_STEPS = round(HOLD_TIME * FPS)
 GRASP_QUAT = orientation_quat(0.0, 0.65, 0.15)  # sticks pointing down-forward, as the expert holds them
@@ -22,10 +22,10 @@ GRASP_QUAT = orientation_quat(0.0, 0.65, 0.15)  # sticks pointing down-forward, 
 def grasp_geometry(env: ChopsticksEnv) -> tuple[np.ndarray, float]:
     """Object centre in the chopsticks frame when touching the bottom stick near its tip, and
     the opening at which the top stick touches it there."""
-    r = env.object.half_size
+    r, stick = env.object.half_size, sticks()
     back = 0.3 * r + 0.0015
-    contact = 2 * (r + STICK_RADIUS) / (STICK_LENGTH - back)
-    return np.array([-back, r + STICK_RADIUS, 0.0]), contact
+    contact = 2 * (r + stick.radius) / (stick.length - back)
+    return np.array([-back, r + stick.radius, 0.0]), contact
 
 
 def set_grasp(env: ChopsticksEnv, object_pos: np.ndarray) -> float:

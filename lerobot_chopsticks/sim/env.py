@@ -39,11 +39,11 @@ from lerobot_chopsticks.sim.scene import (
     OPENING_JOINT,
     TOP_STICK_GEOMS,
     build_model,
+    control_substeps,
     object_spec,
     plate_from_model,
 )
 
-SUBSTEPS = 5  # 2 ms physics steps per action
 LIFT_HEIGHT = 0.03  # m above the resting height
 HOLD_TIME = 1.0  # s
 PLACEMENT_MARGIN = 0.02  # m between a random placement and the plate's edge
@@ -98,6 +98,8 @@ class ChopsticksEnv(gym.Env):
 
         self.model = build_model(task)
         self.data = mujoco.MjData(self.model)
+        # Physics steps per action, from scene.xml's timestep (a whole number, or this raises).
+        self.substeps = control_substeps(self.model, FPS)
         self.plate = plate_from_model(self.model)
         self.kinematics = Kinematics(model_error, model_error_seed)
         nominal = Kinematics()
@@ -250,7 +252,7 @@ class ChopsticksEnv(gym.Env):
         self.data.ctrl[6] = opening
 
         instabilities = self._instability_count()
-        mujoco.mj_step(self.model, self.data, nstep=SUBSTEPS)  # the same as SUBSTEPS single steps
+        mujoco.mj_step(self.model, self.data, nstep=self.substeps)  # the same as single steps
         physics_error = bool(
             self._instability_count() > instabilities
             or not np.isfinite(self.data.qpos).all()

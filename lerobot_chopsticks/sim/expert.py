@@ -25,9 +25,8 @@ from lerobot_chopsticks import layout
 from lerobot_chopsticks.layout import OPENING_RANGE, orientation_quat
 from lerobot_chopsticks.objects import object_spec
 from lerobot_chopsticks.sim.env import LIFT_HEIGHT
-from lerobot_chopsticks.sim.scene import STICK_RADIUS
+from lerobot_chopsticks.sim.scene import sticks
 
-STICK_LENGTH = 0.2175  # m, hinge to tip, for the opening-to-aperture conversion
 LOOKAHEAD = 0.05  # s: how far ahead of the measured pose the target is put
 BOTTOM_GAP = 0.005  # m, between the object and the bottom stick before closing
 TOP_GAP = 0.006  # m, between the object and the open top stick
@@ -75,6 +74,8 @@ class ScriptedExpert:
 
     def __init__(self, task: str, seed: int | None = 0):
         self.object = object_spec(task)
+        # Stick length (hinge to tip, for the opening-to-aperture conversion) and radius, as compiled.
+        self._stick_length, self._stick_radius = sticks().length, sticks().radius
         self._offset, self._contact, self._opened = self._grasp_offsets()  # fixed by the object
         self.reset(seed)
 
@@ -88,13 +89,14 @@ class ScriptedExpert:
     # Geometry of the grasp, in the chopsticks frame (x along the stick, y towards the top stick).
     def _grasp_offsets(self) -> tuple[np.ndarray, float, float]:
         r = self.object.half_size
+        length, radius = self._stick_length, self._stick_radius
         back = 0.3 * r + 0.0015  # object centre this far behind the tips
         # Gaps of a few mm on both sides absorb the model error (a near-constant tip offset of
         # 2-6 mm that the expert cannot see); closing then pushes the object onto the bottom stick.
-        lateral = r + STICK_RADIUS + BOTTOM_GAP  # object centre this far beside the bottom stick's axis
-        reach = STICK_LENGTH - back
-        contact = 2 * (r + STICK_RADIUS) / reach  # opening at which both sticks touch
-        opened = (2 * (r + STICK_RADIUS) + BOTTOM_GAP + TOP_GAP) / reach
+        lateral = r + radius + BOTTOM_GAP  # object centre this far beside the bottom stick's axis
+        reach = length - back
+        contact = 2 * (r + radius) / reach  # opening at which both sticks touch
+        opened = (2 * (r + radius) + BOTTOM_GAP + TOP_GAP) / reach
         return np.array([-back, lateral, 0.0]), contact, opened
 
     def act(self, state: np.ndarray) -> np.ndarray:
@@ -105,17 +107,18 @@ class ScriptedExpert:
         opening = float(state[layout.OPENING])
         s = self.style
         half_size = self.object.half_size
+        length, radius = self._stick_length, self._stick_radius
         yaw = np.arctan2(obj[1], obj[0]) + s.yaw_offset
         grasp_quat = orientation_quat(yaw, s.pitch, s.roll)
         contact, opened = self._contact, self._opened
         grasp = obj - _rotate(grasp_quat, self._offset)
         # Keep the tip clear of the plate, whose height the resting object tells.
-        grasp[2] = max(grasp[2], obj[2] - half_size + STICK_RADIUS + 0.0015)
+        grasp[2] = max(grasp[2], obj[2] - half_size + radius + 0.0015)
         above = grasp + self._above
 
         # The object in the sticks' frame.
         rel_x, rel_y, rel_z = _rotate(_conjugate(quat), obj - tip).tolist()
-        reach = STICK_LENGTH + rel_x
+        reach = length + rel_x
         between = (
             -0.035 < rel_x < 0.004
             and -0.002 < rel_y < reach * opening + 0.002
@@ -126,7 +129,7 @@ class ScriptedExpert:
         off_path = _distance_to_segment(tip, above, grasp)
 
         # Squeezed: the opening has come down to the object's width where it lies along the sticks.
-        squeezed = opening < 2 * (half_size + STICK_RADIUS) / reach + 0.01
+        squeezed = opening < 2 * (half_size + radius) / reach + 0.01
         if between and squeezed and (self.phase == "lift" or self._closing >= SETTLE_STEPS):
             self.phase = "lift"
             target, target_opening = grasp + _LIFT, contact - SQUEEZE

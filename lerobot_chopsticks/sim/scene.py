@@ -1,11 +1,12 @@
 """The MuJoCo scene: the robot (assets/chopsticks_robot.xml), the plate, and one task object.
 
-The plate's geometry is read from the compiled model, so the XML stays its only description;
-the objects are those of :mod:`lerobot_chopsticks.objects`.
+The plate's and the sticks' geometry and the physics step are read from the compiled model, so
+the XML stays their only description; the objects are those of :mod:`lerobot_chopsticks.objects`.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -30,32 +31,63 @@ ARM_JOINTS: tuple[str, ...] = (
 OPENING_JOINT = "opening"
 BOTTOM_STICK_GEOMS = ("bottom_rear", "bottom_front")
 TOP_STICK_GEOMS = ("top_rear", "top_front")
-STICK_RADIUS = 0.0025  # front segments of both sticks
 
 
 def build_model(task: str) -> mujoco.MjModel:
-    """Compile the scene with the task's object as a free body named "object"."""
+    """Compile the scene with the task's object as a free body named "object".
+
+    The object's geom takes its contact settings, type and colour from the scene's default
+    class named after its shape ("box" or "sphere"); only its size and mass come from
+    :mod:`lerobot_chopsticks.objects`.
+    """
     spec_obj = object_spec(task)
     spec = mujoco.MjSpec.from_file(str(SCENE_XML))
     body = spec.worldbody.add_body(name="object", pos=[0.48, 0.0, 0.05])
     body.add_freejoint(name="object_free")
-    geom = body.add_geom(name="object", mass=spec_obj.mass)
-    if spec_obj.shape == "box":
-        geom.type = mujoco.mjtGeom.mjGEOM_BOX
-        geom.size = [spec_obj.half_size] * 3
-        geom.rgba = [0.85, 0.25, 0.2, 1.0]
-    else:
-        geom.type = mujoco.mjtGeom.mjGEOM_SPHERE
-        geom.size = [spec_obj.half_size, 0.0, 0.0]
-        geom.rgba = [0.2, 0.45, 0.85, 1.0]
-    # Plastic on bamboo/ceramic; condim 6 adds rolling friction so a ball does not roll away forever.
-    geom.friction = [0.8, 0.02, 0.0005]
-    geom.condim = 6 if spec_obj.shape == "sphere" else 4
-    geom.contype = 1
-    geom.conaffinity = 3
-    geom.solref = [0.004, 1.0]
-    geom.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]
+    size = [spec_obj.half_size] * 3 if spec_obj.shape == "box" else [spec_obj.half_size, 0.0, 0.0]
+    body.add_geom(default=spec.find_default(spec_obj.shape), name="object", mass=spec_obj.mass, size=size)
     return spec.compile()
+
+
+@dataclass(frozen=True)
+class Sticks:
+    """The chopsticks as compiled: ``length`` from the top stick's hinge to the tip along the
+    bottom stick, and ``radius`` of the front segments (m)."""
+
+    length: float
+    radius: float
+
+
+@cache
+def sticks() -> Sticks:
+    """Stick geometry read from the compiled robot (assets/chopsticks_robot.xml), its only description."""
+    return sticks_from_model(mujoco.MjModel.from_xml_path(str(ROBOT_XML)))
+
+
+def sticks_from_model(model: mujoco.MjModel) -> Sticks:
+    def geom_id(name: str) -> int:
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+
+    radii = {float(model.geom_size[geom_id(g), 0]) for g in (BOTTOM_STICK_GEOMS[1], TOP_STICK_GEOMS[1])}
+    if len(radii) != 1:
+        raise ValueError(f"the sticks' front segments differ in radius: {sorted(radii)}")
+    tip = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tip")
+    hinge = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "top_stick")
+    bottom = model.site_bodyid[tip]
+    # The tip site's x in the bottom stick's frame, less the hinge's x offset from that frame
+    # (both bodies hang from the same link; in the XML the hinge sits beside the stick's rear end).
+    length = float(model.site_pos[tip, 0] - (model.body_pos[hinge, 0] - model.body_pos[bottom, 0]))
+    return Sticks(length=length, radius=radii.pop())
+
+
+def control_substeps(model: mujoco.MjModel, fps: float) -> int:
+    """Physics steps per action at ``fps``: 1 / (fps x the MJCF's timestep), which must be a whole number."""
+    substeps = round(1.0 / (fps * model.opt.timestep))
+    if substeps < 1 or not math.isclose(substeps * model.opt.timestep * fps, 1.0, rel_tol=1e-9):
+        raise ValueError(
+            f"the control period 1/{fps} s is not a whole number of {model.opt.timestep} s physics steps"
+        )
+    return substeps
 
 
 @dataclass(frozen=True)

@@ -80,6 +80,9 @@
     </body>
   </worldbody>
 
+  <!-- Each ctrlrange is its joint's range, written out: inheritrange="1" computes it as
+       centre -/+ half-width, which is 1 ulp off for 1.2 and -0.3 and would change the recorded
+       trajectories. tests/test_sim_mjcf.py checks that the two agree. -->
   <actuator>
     <position name="base_yaw" joint="base_yaw" kp="600" kv="30" ctrlrange="-1.6 1.6"/>
     <position name="shoulder_pitch" joint="shoulder_pitch" kp="600" kv="30" ctrlrange="-2.2 1.2"/>

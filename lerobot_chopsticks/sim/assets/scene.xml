@@ -11,6 +11,22 @@
 -->
 <mujoco model="chopsticks_scene">
   <include file="chopsticks_robot.xml"/>
+  <!-- The task object (lerobot_chopsticks.sim.scene adds one geom of class "box" (the cube) or "sphere" (a ball),
+       with the size and mass of lerobot_chopsticks.objects): plastic on bamboo/ceramic, with the
+       sticks' stiff contacts; condim 6 adds rolling friction so that a ball does not roll away
+       forever. -->
+  <default>
+    <default class="object">
+      <geom contype="1" conaffinity="3" condim="4" friction="0.8 0.02 0.0005"
+            solref="0.004 1" solimp="0.95 0.99 0.001 0.5 2"/>
+      <default class="box">
+        <geom type="box" rgba="0.85 0.25 0.2 1"/>
+      </default>
+      <default class="sphere">
+        <geom type="sphere" condim="6" rgba="0.2 0.45 0.85 1"/>
+      </default>
+    </default>
+  </default>
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
   <visual>
     <global offwidth="640" offheight="480"/>
