@@ -21,6 +21,7 @@ import sys
 from collections import Counter, deque
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -32,6 +33,7 @@ from lerobot_chopsticks.data.options import (
 )
 from lerobot_chopsticks.data.trajectory import EpisodeInfo, RawDataError, Trajectory, dart_source
 from lerobot_chopsticks.envs import ChopsticksEnvConfig
+from lerobot_chopsticks.envs.configuration_chopsticks import PLACEMENTS
 from lerobot_chopsticks.layout import ACTION_DIM, OPENING, POS
 
 PAPER_EPISODES = 500  # successful demonstrations per object (paper, Appendix A)
@@ -53,6 +55,18 @@ def dart_noise(text: str) -> tuple[float, float]:
     return pos_std, opening_std
 
 
+# The EnvConfig fields that ``collect`` takes as flags (``--model-error`` sets ``model_error``), with
+# their help; their defaults are the EnvConfig's. ``--placement`` is the one other.
+ENV_ARGUMENTS: dict[str, str] = {
+    "model_error": "kinematic model error scale",
+    "model_error_seed": "which simulated robot",
+    "actuation_noise": "joint-target noise std",
+    "episode_length": "steps before a timeout",
+    "observation_width": "--video",
+    "observation_height": "--video",
+}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", required=True, metavar="OBJECT", help="cube, ball20 or ball14")
     parser.add_argument(
@@ -72,23 +86,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     env_defaults = ChopsticksEnvConfig()
     env = parser.add_argument_group("environment (fields of the EnvConfig 'chopsticks')")
-    env.add_argument("--placement", choices=("random", "grid"), default="random")
-    env.add_argument(
-        "--model-error", type=float, default=env_defaults.model_error, help="kinematic model error scale"
-    )
-    env.add_argument(
-        "--model-error-seed", type=int, default=env_defaults.model_error_seed, help="which simulated robot"
-    )
-    env.add_argument(
-        "--actuation-noise", type=float, default=env_defaults.actuation_noise, help="joint-target noise std"
-    )
-    env.add_argument(
-        "--episode-length", type=int, default=env_defaults.episode_length, help="steps before a timeout"
-    )
-    env.add_argument("--observation-width", type=int, default=env_defaults.observation_width, help="--video")
-    env.add_argument(
-        "--observation-height", type=int, default=env_defaults.observation_height, help="--video"
-    )
+    # Demonstrations are placed at random (the EnvConfig's default, the grid, is the evaluation's).
+    env.add_argument("--placement", choices=PLACEMENTS, default="random")
+    for name, help_text in ENV_ARGUMENTS.items():
+        default = getattr(env_defaults, name)
+        env.add_argument(f"--{name.replace('_', '-')}", type=type(default), default=default, help=help_text)
     parser.add_argument(
         "--video", action="store_true", help="add the rendered 'front' camera as a video stream"
     )
@@ -249,44 +251,73 @@ def successful_trajectories(
                 return
 
 
-def run(args: argparse.Namespace) -> int:
+@dataclass(frozen=True)
+class CollectResult:
+    """What ``collect_dataset`` did: the dataset written (None if nothing was), the episodes it
+    simulated from ``seed_start``, and the dropped ones by reason."""
+
+    summary: object | None  # lerobot_chopsticks.data.writer.WriteSummary
+    attempts: int
+    seed_start: int
+    dropped: Counter
+
+    def report(self) -> str:
+        reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(self.dropped.items())) or "none"
+        kept = self.summary.episodes_written if self.summary else 0
+        return (
+            f"simulated {self.attempts} episodes (seeds from {self.seed_start}): kept "
+            f"{kept}, dropped {sum(self.dropped.values())} ({reasons})"
+        )
+
+    def holds(self) -> str:
+        return f"{self.summary.root} holds {self.summary.total_episodes} episodes ({self.summary.total_frames} frames)"
+
+
+class CollectError(RuntimeError):
+    """Collection stopped before ``episodes`` demonstrations were written; ``result`` says how far it got."""
+
+    def __init__(self, message: str, result: CollectResult):
+        super().__init__(message)
+        self.result = result
+
+
+def collect_dataset(
+    env_cfg: ChopsticksEnvConfig,
+    episodes: int,
+    root: Path,
+    repo_id: str,
+    workers: int = 1,
+    *,
+    mode: str = "create",
+    seed_start: int | None = None,
+    max_attempts: int | None = None,
+    video: bool = False,
+    dart_noise: tuple[float, float] | None = None,
+    progress: bool = True,
+) -> CollectResult:
+    """Write ``episodes`` successful scripted-expert demonstrations of ``env_cfg`` to ``root``.
+
+    ``mode`` is "create", "overwrite" or "append"; ``seed_start`` defaults to 0, or to after the
+    largest seed at ``root`` when appending; ``max_attempts`` to 3 x ``episodes`` + 10. Raises
+    ``ValueError`` for bad arguments and ``CollectError`` when collection or writing fails
+    (``KeyboardInterrupt`` after ``root`` is restored). ``lerobot-chopsticks collect`` and the
+    ``reproduce`` pipeline both call this.
+    """
     from tqdm import tqdm
 
-    from lerobot_chopsticks.data.hub import push_dataset
-    from lerobot_chopsticks.data.writer import (
-        IncompleteDatasetError,
-        read_episode_infos,
-        task_string,
-        write_dataset,
-    )
+    from lerobot_chopsticks.data.writer import IncompleteDatasetError, read_episode_infos, write_dataset
 
-    try:
-        task_string(args.task)
-    except ValueError as err:
-        print(str(err), file=sys.stderr)
-        return 2
-    if args.episodes < 1 or args.workers < 1 or (args.max_attempts is not None and args.max_attempts < 1):
-        print("--episodes, --workers and --max-attempts must be at least 1", file=sys.stderr)
-        return 2
-    mode = write_mode(args)
-    seed_start = args.seed_start
+    task = env_cfg.task
+    if episodes < 1 or workers < 1 or (max_attempts is not None and max_attempts < 1):
+        raise ValueError("--episodes, --workers and --max-attempts must be at least 1")
+    root = Path(root)
     if seed_start is None:
-        existing_seeds = [i.seed for i in read_episode_infos(args.root)] if mode == "append" else []
+        existing_seeds = [i.seed for i in read_episode_infos(root)] if mode == "append" else []
         seed_start = max(existing_seeds, default=-1) + 1
-    max_attempts = 3 * args.episodes + 10 if args.max_attempts is None else args.max_attempts
-    env_config = ChopsticksEnvConfig(
-        task=args.task,
-        placement=args.placement,
-        model_error=args.model_error,
-        model_error_seed=args.model_error_seed,
-        actuation_noise=args.actuation_noise,
-        episode_length=args.episode_length,
-        observation_width=args.observation_width,
-        observation_height=args.observation_height,
-    )
+    max_attempts = 3 * episodes + 10 if max_attempts is None else max_attempts
 
     dropped: Counter = Counter()
-    bar = tqdm(total=args.episodes, unit="ep", desc=f"collect {args.task}", disable=args.no_progress)
+    bar = tqdm(total=episodes, unit="ep", desc=f"collect {task}", disable=not progress)
     attempts = 0
 
     def on_result(_: EpisodeResult) -> None:
@@ -296,42 +327,79 @@ def run(args: argparse.Namespace) -> int:
         bar.set_postfix(success=f"{successes / attempts:.0%}", dropped=sum(dropped.values()), refresh=False)
 
     seeds = range(seed_start, seed_start + max_attempts)
-    results = simulate(seeds, args.workers, env_config.gym_kwargs, args.video, args.dart_noise)
-    trajectories = successful_trajectories(results, args.episodes, dropped, on_result)
+    results = simulate(seeds, workers, env_cfg.gym_kwargs, video, dart_noise)
+    trajectories = successful_trajectories(results, episodes, dropped, on_result)
     summary = error = None
     try:
         summary = write_dataset(
             trajectories,
-            args.root,
-            args.repo_id,
-            args.task,
+            root,
+            repo_id,
+            task,
             mode,
             on_episode=lambda _: bar.update(1),
-            min_episodes=args.episodes,
+            min_episodes=episodes,
         )
     except IncompleteDatasetError as err:
         summary, error = err.summary, f"{max_attempts} attempts: {err}"
     except (ValueError, EnvSetupError) as err:
         error = str(err)
     except OSError as err:
-        error = output_error(args.root, err)
+        error = output_error(root, err)
     except KeyboardInterrupt:
-        print(interrupted_message(args.root), file=sys.stderr)
-        return 130
+        print(interrupted_message(root), file=sys.stderr)
+        raise
     finally:
         results.close()  # stops the workers
         bar.close()
+    result = CollectResult(summary, attempts, seed_start, dropped)
     if error is not None:
-        print(error, file=sys.stderr)
-    reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(dropped.items())) or "none"
-    print(
-        f"simulated {attempts} episodes (seeds from {seed_start}): kept "
-        f"{summary.episodes_written if summary else 0}, dropped {sum(dropped.values())} ({reasons})"
+        raise CollectError(error, result)
+    return result
+
+
+def env_config_from_args(args: argparse.Namespace) -> ChopsticksEnvConfig:
+    """The ``ChopsticksEnvConfig`` that the environment arguments of ``add_arguments`` describe."""
+    return ChopsticksEnvConfig(
+        task=args.task, placement=args.placement, **{name: getattr(args, name) for name in ENV_ARGUMENTS}
     )
-    if error is not None:
+
+
+def run(args: argparse.Namespace) -> int:
+    from lerobot_chopsticks.data.hub import push_dataset
+    from lerobot_chopsticks.data.writer import task_string
+
+    try:
+        task_string(args.task)
+    except ValueError as err:
+        print(str(err), file=sys.stderr)
+        return 2
+    try:
+        result = collect_dataset(
+            env_config_from_args(args),
+            args.episodes,
+            args.root,
+            args.repo_id,
+            args.workers,
+            mode=write_mode(args),
+            seed_start=args.seed_start,
+            max_attempts=args.max_attempts,
+            video=args.video,
+            dart_noise=args.dart_noise,
+            progress=not args.no_progress,
+        )
+    except KeyboardInterrupt:
+        return 130
+    except CollectError as err:
+        print(str(err), file=sys.stderr)
+        print(err.result.report())
         return 1
-    print(f"{summary.root} holds {summary.total_episodes} episodes ({summary.total_frames} frames)")
+    except ValueError as err:
+        print(str(err), file=sys.stderr)
+        return 2
+    print(result.report())
+    print(result.holds())
     if args.push_to_hub:
-        push_dataset(summary.root, args.repo_id, private=args.private)
+        push_dataset(result.summary.root, args.repo_id, private=args.private)
         print(f"pushed to https://huggingface.co/datasets/{args.repo_id}")
     return 0

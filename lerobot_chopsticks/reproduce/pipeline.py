@@ -122,12 +122,14 @@ def pretrained_path(out: Path, agent: str, obj: str) -> Path:
 
 # --------------------------------------------------------------------------------------- stages
 def collect(out: Path, obj: str, scale: Scale, workers: int) -> dict:
-    from lerobot_chopsticks.cli import main as cli_main
+    """Expert demonstrations of ``obj`` (what ``lerobot-chopsticks collect`` does, with its defaults)."""
+    from lerobot_chopsticks.data.collect import collect_dataset
+    from lerobot_chopsticks.envs import ChopsticksEnvConfig
 
-    argv = ["collect", "--task", obj, "--episodes", str(scale.demos), "--workers", str(workers)]
-    argv += ["--root", str(dataset_dir(out, obj)), "--repo-id", f"local/chopsticks_{obj}"]
-    if cli_main(argv) != 0:
-        raise RuntimeError(f"collecting demonstrations of {obj} failed")
+    env_cfg = ChopsticksEnvConfig(task=obj, placement="random")
+    result = collect_dataset(env_cfg, scale.demos, dataset_dir(out, obj), f"local/chopsticks_{obj}", workers)
+    print(result.report())
+    print(result.holds())
     return {"demos": scale.demos}
 
 
