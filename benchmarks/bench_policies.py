@@ -70,11 +70,11 @@ from lerobot_chopsticks.policies.knn.configuration_knn import KnnConfig  # noqa:
 from lerobot_chopsticks.policies.knn.modeling_knn import KnnPolicy  # noqa: E402
 from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import NoiseBCConfig  # noqa: E402
 from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import NoiseBCPolicy  # noqa: E402
-from lerobot_chopsticks.reproduce.pipeline import SCALES  # noqa: E402
+from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, SCALES  # noqa: E402
 from lerobot_chopsticks.reproduce.report import OBJECTS  # noqa: E402
 
 EPISODE_LENGTH = 600
-CONFIGS = ROOT / "configs"
+CONFIGS = CONFIGS_DIR  # lerobot_chopsticks/configs/ (configs/ at the root links there)
 FEATURES = {
     "input_features": {OBS_STATE: PolicyFeature(FeatureType.STATE, (11,))},
     "output_features": {ACTION: PolicyFeature(FeatureType.ACTION, (8,))},

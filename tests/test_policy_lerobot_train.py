@@ -22,9 +22,10 @@ from lerobot.configs.train import TrainPipelineConfig
 from policy_helpers import make_dataset
 
 import lerobot_chopsticks  # noqa: F401  (registers the policy types)
+from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIGS = sorted((ROOT / "configs").glob("*.json"))
+CONFIGS = sorted(CONFIGS_DIR.glob("*.json"))
 TABLE_I = {"bc_robotc", "bc_objc", "bc_objc_noise", "knn_robotc", "knn_objc", "ensemble"}
 LEROBOT_POLICIES = {"act", "diffusion"}  # LeRobot's own, on observation.state + environment_state
 TRAINED = ("bc_objc_noise", "knn_objc", "ensemble")  # one of each policy type
@@ -75,7 +76,7 @@ def checkpoints(dataset, tmp_path_factory):
         (
             "lerobot-train",
             [
-                f"--config_path={ROOT / 'configs' / f'{name}.json'}",
+                f"--config_path={CONFIGS_DIR / f'{name}.json'}",
                 *dataset_args(dataset),
                 f"--steps={steps}",
                 f"--batch_size={BATCH}",
@@ -146,7 +147,7 @@ def test_lerobot_policies_train_on_a_written_dataset_and_evaluate_in_the_env(tmp
     runs = [
         (
             "lerobot-train",
-            [f"--config_path={ROOT / 'configs' / f'{name}.json'}", *args, f"--output_dir={tmp_path / name}"],
+            [f"--config_path={CONFIGS_DIR / f'{name}.json'}", *args, f"--output_dir={tmp_path / name}"],
         )
         for name in sorted(LEROBOT_POLICIES)
     ]

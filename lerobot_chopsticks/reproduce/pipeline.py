@@ -24,13 +24,15 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from lerobot_chopsticks.reproduce.report import AGENTS, OBJECTS, ROWS
 
-CONFIGS_DIR = Path(__file__).resolve().parents[2] / "configs"
+# The agents' lerobot-train configs, package data (in a checkout also at the root: configs/ links here).
+CONFIGS_DIR = Path(str(resources.files("lerobot_chopsticks") / "configs"))
 
 
 @dataclass(frozen=True)
