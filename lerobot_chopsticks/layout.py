@@ -13,7 +13,7 @@ Every module that needs these indices or names imports them from here.
 
 Also here, for the simulation, the robot and the teleoperators alike (no MuJoCo import at module
 level): the control rate, the action's bounds (the workspace box and the opening range), the home
-pose, and the names as LeRobot device features.
+pose, the evaluation grid's seed-to-cell mapping, and the names as LeRobot device features.
 """
 
 from __future__ import annotations
@@ -63,6 +63,9 @@ OPENING_RANGE = (0.0, 0.4)  # rad
 HOME_POSE = np.array([0.42, 0.0, 0.12])  # tip position at home (m)
 HOME_PITCH, HOME_ROLL = 0.7, 0.3  # rad: sticks pointing down-forward, opening plane tilted
 HOME_OPENING = 0.12  # rad
+# The paper's evaluation grid: GRID x GRID cells over the plate; seed s puts the object in cell
+# s mod GRID**2 (grid_cell), so 25 consecutive seeds visit every cell once.
+GRID = 5
 CAMERA = "front"  # the scene camera of image observations -> "observation.images.front"
 
 
@@ -78,6 +81,11 @@ def orientation_quat(yaw: float, pitch: float, roll: float) -> np.ndarray:
 def home_pose() -> np.ndarray:
     """The nominal home target pose (8,) of the simulation, where a teleoperator without feedback starts."""
     return np.array([*HOME_POSE, *orientation_quat(0.0, HOME_PITCH, HOME_ROLL), HOME_OPENING])
+
+
+def grid_cell(seed: int) -> tuple[int, int]:
+    """(row, col) of the grid cell of ``seed``: cell ``seed mod 25``, row-major, rows along x (away from the robot)."""
+    return divmod(seed % (GRID * GRID), GRID)
 
 
 def observation_hw_features(camera_shape: tuple[int, int, int] | None = None) -> dict[str, type | tuple]:

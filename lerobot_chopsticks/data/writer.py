@@ -74,11 +74,9 @@ class IncompleteDatasetError(RuntimeError):
 
 def task_string(object_name: str) -> str:
     """The dataset's task (language instruction) for one object, as defined by the scene."""
-    from lerobot_chopsticks.objects import OBJECTS
+    from lerobot_chopsticks.objects import object_spec
 
-    if object_name not in OBJECTS:
-        raise ValueError(f"unknown object '{object_name}' (known: {', '.join(OBJECTS)})")
-    return OBJECTS[object_name].task
+    return object_spec(object_name).task  # a ValueError naming the known objects for another name
 
 
 def is_dataset(root: Path) -> bool:

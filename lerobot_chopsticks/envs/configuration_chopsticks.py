@@ -8,7 +8,8 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 
-from lerobot_chopsticks.layout import ACTION_DIM, OBJECT_NAMES, STATE_DIM
+from lerobot_chopsticks.env_settings import DEFAULTS
+from lerobot_chopsticks.layout import ACTION_DIM, FPS, OBJECT_NAMES, STATE_DIM
 from lerobot_chopsticks.objects import OBJECTS
 
 GYM_ID = "lerobot_chopsticks/ChopsticksPick-v0"
@@ -25,18 +26,19 @@ class ChopsticksEnvConfig(EnvConfig):
     5 x 5 grid (the paper's protocol: 25 consecutive seeds visit every cell once).
     """
 
-    task: str | None = "cube"
-    fps: int = 100
+    # Defaults from lerobot_chopsticks.env_settings, but for the placement: the evaluation's grid.
+    task: str | None = DEFAULTS.task
+    fps: int = FPS
     placement: str = "grid"
-    model_error: float = 1.0
-    model_error_seed: int = 0
-    actuation_noise: float = 2e-4
-    episode_length: int = 1500
-    obs_type: str = "state"  # or "pixels_state" (adds the camera image)
+    model_error: float = DEFAULTS.model_error
+    model_error_seed: int = DEFAULTS.model_error_seed
+    actuation_noise: float = DEFAULTS.actuation_noise
+    episode_length: int = DEFAULTS.episode_length
+    obs_type: str = DEFAULTS.obs_type  # or "pixels_state" (adds the camera image)
     render_mode: str = "rgb_array"
-    camera: str = "front"
-    observation_width: int = 320
-    observation_height: int = 240
+    camera: str = DEFAULTS.camera
+    observation_width: int = DEFAULTS.width
+    observation_height: int = DEFAULTS.height
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,)),

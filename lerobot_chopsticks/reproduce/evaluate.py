@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_chopsticks.env_settings import DEFAULTS
 from lerobot_chopsticks.layout import STATE_DIM
 
 GRID_TRIALS = 25
@@ -108,9 +109,9 @@ def evaluate_policy(
     task: str,
     policy_path: Path | None,
     trials: int = GRID_TRIALS,
-    episode_length: int = 1500,
+    episode_length: int = DEFAULTS.episode_length,
     batch_size: int = GRID_TRIALS,
-    model_error: float = 1.0,
+    model_error: float = DEFAULTS.model_error,
 ) -> EvalResult:
     """Run a trained policy (``policy_path``: a ``pretrained_model`` folder) or, for ``None``,
     the scripted expert (mean style) for ``trials`` grid placements of ``task``."""
@@ -141,8 +142,8 @@ def replay_demonstrations(
     task: str,
     dataset_root: Path,
     trials: int = GRID_TRIALS,
-    episode_length: int = 1500,
-    model_error: float = 1.0,
+    episode_length: int = DEFAULTS.episode_length,
+    model_error: float = DEFAULTS.model_error,
 ) -> EvalResult:
     """Replay the actions of the first ``trials`` demonstrations open loop, with the object placed
     exactly where each demonstration had it (the paper's test of hardware repeatability). After

@@ -12,9 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_chopsticks import objects
+from lerobot_chopsticks.layout import GRID, grid_cell
 from lerobot_chopsticks.reproduce.shift import covariate_shift, pca_basis, relative_pose
 
-OBJECTS = ("cube", "ball20", "ball14")
+OBJECTS: tuple[str, ...] = tuple(objects.OBJECTS)  # cube, ball20, ball14: the columns of Table I
 OBJECT_LABELS = {"cube": "Cube", "ball20": "Ball ⌀20 mm", "ball14": "Ball ⌀14 mm"}
 # Rows of Table I: key, label. The trained agents' keys are the names of their configs/ files.
 ROWS: tuple[tuple[str, str], ...] = (
@@ -155,11 +157,12 @@ def write_table(results: dict[str, dict[str, dict]], out_dir: Path) -> str:
     return markdown
 
 
-def success_grid(successes: list[bool], seeds: list[int], size: int = 5) -> np.ndarray:
-    """Success rate per grid cell (rows along x, away from the robot); NaN for unvisited cells."""
+def success_grid(successes: list[bool], seeds: list[int]) -> np.ndarray:
+    """Success rate per grid cell (``layout.grid_cell``: rows along x, away from the robot); NaN for unvisited cells."""
+    size = GRID
     hits, visits = np.zeros((size, size)), np.zeros((size, size))
     for ok, seed in zip(successes, seeds, strict=True):
-        row, col = divmod(seed % (size * size), size)
+        row, col = grid_cell(seed)
         hits[row, col] += ok
         visits[row, col] += 1
     return np.divide(hits, visits, out=np.full((size, size), np.nan), where=visits > 0)

@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 
 from lerobot_chopsticks import layout
+from lerobot_chopsticks.env_settings import DEFAULTS
 from lerobot_chopsticks.layout import (
     FPS,
     HOME_OPENING,
@@ -65,17 +66,17 @@ class ChopsticksEnv(gym.Env):
 
     def __init__(
         self,
-        task: str = "cube",
-        placement: str = "random",
-        model_error: float = 1.0,
-        model_error_seed: int = 0,
-        actuation_noise: float = 2e-4,
-        episode_length: int = 1500,
-        obs_type: str = "state",
+        task: str = DEFAULTS.task,
+        placement: str = DEFAULTS.placement,
+        model_error: float = DEFAULTS.model_error,
+        model_error_seed: int = DEFAULTS.model_error_seed,
+        actuation_noise: float = DEFAULTS.actuation_noise,
+        episode_length: int = DEFAULTS.episode_length,
+        obs_type: str = DEFAULTS.obs_type,
         render_mode: str | None = None,
-        camera: str = "front",
-        width: int = 320,
-        height: int = 240,
+        camera: str = DEFAULTS.camera,
+        width: int = DEFAULTS.width,
+        height: int = DEFAULTS.height,
     ):
         if placement not in ("random", "grid"):
             raise ValueError(f"placement must be 'random' or 'grid', got {placement!r}")

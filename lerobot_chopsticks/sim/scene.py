@@ -14,6 +14,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from lerobot_chopsticks import layout
 from lerobot_chopsticks.objects import object_spec
 
 ASSETS = Path(__file__).parent / "assets"
@@ -98,7 +99,7 @@ class Plate:
     half_side: float
     top: float
 
-    GRID = 5  # the paper's 5 x 5 evaluation grid
+    GRID = layout.GRID  # the paper's 5 x 5 evaluation grid (lerobot_chopsticks.layout)
 
     @property
     def cell(self) -> float:
@@ -106,7 +107,7 @@ class Plate:
 
     def grid_xy(self, index: int) -> np.ndarray:
         """Centre of grid cell ``index mod 25``; row-major, rows along x (away from the robot)."""
-        row, col = divmod(index % (self.GRID * self.GRID), self.GRID)
+        row, col = layout.grid_cell(index)
         offsets = (np.array([row, col]) - (self.GRID - 1) / 2) * self.cell
         return self.center + offsets
 

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 from lerobot.robots.config import RobotConfig
 
+from lerobot_chopsticks.env_settings import DEFAULTS
 from lerobot_chopsticks.layout import FPS
 
 BACKENDS = ("sim",)
@@ -25,20 +26,20 @@ class ChopsticksRobotConfig(RobotConfig):
     # Control rate: each send_action advances the simulation by 1/fps s, so a loop paced at this fps
     # (lerobot-record/-replay/-teleoperate's --fps or --dataset.fps) runs the sim in real time.
     fps: int = FPS
-    # Passed to ChopsticksEnv (same defaults).
-    task: str = "cube"
-    placement: str = "random"
-    model_error: float = 1.0
-    model_error_seed: int = 0
-    actuation_noise: float = 2e-4
+    # Passed to ChopsticksEnv (its defaults, lerobot_chopsticks.env_settings).
+    task: str = DEFAULTS.task
+    placement: str = DEFAULTS.placement
+    model_error: float = DEFAULTS.model_error
+    model_error_seed: int = DEFAULTS.model_error_seed
+    actuation_noise: float = DEFAULTS.actuation_noise
     # Seed of the scene at connect(); the k-th scene reset after it uses seed + k. None: a random seed.
     seed: int | None = 0
     # Place the object here at connect() instead of by the seed (e.g. to replay a recorded placement).
     object_xy: tuple[float, float] | None = None
     # MuJoCo camera rendered as the "top" image observation; None: no image.
     camera: str | None = None
-    camera_width: int = 320
-    camera_height: int = 240
+    camera_width: int = DEFAULTS.width
+    camera_height: int = DEFAULTS.height
     # Open MuJoCo's interactive viewer on the simulation, updated every control step (needs a display).
     viewer: bool = False
 
