@@ -1,8 +1,9 @@
 """The MJCF (sim/assets) is the robot's only description: the values Python uses agree with the compiled model.
 
-Python reads the stick geometry, the physics step and the plate from the compiled model; these
-tests pin what it reads to the XML's numbers, and check the values that are still written twice
-(each actuator's ctrlrange beside its joint's range; the control rate beside the timestep).
+Python reads the stick geometry, the physics step, the plate and the home keyframe from the
+compiled model; these tests pin what it reads to the XML's numbers, and check the values that are
+still written twice (each actuator's ctrlrange beside its joint's range; the control rate beside
+the timestep; the home keyframe beside layout's home pose).
 """
 
 import mujoco
@@ -79,3 +80,25 @@ def test_object_geom_takes_the_scene_default_class_and_the_objects_size_and_mass
     np.testing.assert_array_equal(geom.solref, [0.004, 1.0])
     np.testing.assert_array_equal(geom.solimp, [0.95, 0.99, 0.001, 0.5, 2.0])
     assert (geom.contype[0], geom.conaffinity[0]) == (1, 3)
+
+
+def test_home_keyframe_is_the_layouts_home_pose(model):
+    """The keyframe's joints are what the nominal IK solves for layout's home pose, to the float;
+    its opening is layout's; the env starts there (before its seeded jitter)."""
+    from lerobot_chopsticks.sim.kinematics import Kinematics
+
+    home = model.key("home")
+    arm = [model.joint(j).qposadr[0] for j in ARM_JOINTS]
+    opening = model.joint(OPENING_JOINT).qposadr[0]
+    quat = layout.orientation_quat(0.0, layout.HOME_PITCH, layout.HOME_ROLL)
+    q, residual = Kinematics().solve_ik(
+        layout.HOME_POSE, quat, np.array([0.0, -1.4, 2.2, 0.0, 0.0, layout.HOME_ROLL])
+    )
+    assert residual < 1e-5  # the IK's tolerance
+    np.testing.assert_array_equal(home.qpos[arm], q)
+    assert home.qpos[opening] == layout.HOME_OPENING
+    np.testing.assert_array_equal(home.ctrl, home.qpos[[*arm, opening]])
+    np.testing.assert_allclose(Kinematics().tip_pose(home.qpos[arm]), layout.home_pose()[:7], atol=1e-5)
+    env = ChopsticksEnv(actuation_noise=0.0)
+    np.testing.assert_array_equal(env._home_q, q)
+    assert env._home_opening == layout.HOME_OPENING

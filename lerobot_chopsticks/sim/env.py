@@ -24,14 +24,10 @@ from lerobot_chopsticks import layout
 from lerobot_chopsticks.env_settings import DEFAULTS
 from lerobot_chopsticks.layout import (
     FPS,
-    HOME_OPENING,
-    HOME_PITCH,
-    HOME_POSE,
-    HOME_ROLL,
     OPENING_RANGE,
     WORKSPACE_HIGH,
     WORKSPACE_LOW,
-    orientation_quat,
+    orientation_quat,  # noqa: F401  (tests and benchmarks import it from here)
 )
 from lerobot_chopsticks.sim.kinematics import Kinematics
 from lerobot_chopsticks.sim.scene import (
@@ -103,11 +99,6 @@ class ChopsticksEnv(gym.Env):
         self.substeps = control_substeps(self.model, FPS)
         self.plate = plate_from_model(self.model)
         self.kinematics = Kinematics(model_error, model_error_seed)
-        nominal = Kinematics()
-        home_quat = orientation_quat(0.0, HOME_PITCH, HOME_ROLL)
-        self._home_q, _ = nominal.solve_ik(
-            HOME_POSE, home_quat, np.array([0.0, -1.4, 2.2, 0.0, 0.0, HOME_ROLL])
-        )
 
         name2id = mujoco.mj_name2id
         self._arm_qpos = np.array(
@@ -116,6 +107,9 @@ class ChopsticksEnv(gym.Env):
         self._open_qpos = self.model.jnt_qposadr[
             name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, OPENING_JOINT)
         ]
+        # Home joints and opening: the MJCF's keyframe "home" (layout's HOME_POSE, solved once).
+        home = self.model.key("home").qpos
+        self._home_q, self._home_opening = home[self._arm_qpos].copy(), float(home[self._open_qpos])
         self._obj_qpos = self.model.jnt_qposadr[name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, "object_free")]
         self._obj_geom = name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "object")
         self._bottom_geoms = {name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in BOTTOM_STICK_GEOMS}
@@ -211,10 +205,10 @@ class ChopsticksEnv(gym.Env):
             self._home_q + rng.normal(0.0, HOME_JITTER, 6), self.kinematics.lower, self.kinematics.upper
         )
         self.data.qpos[self._arm_qpos] = q
-        self.data.qpos[self._open_qpos] = HOME_OPENING
+        self.data.qpos[self._open_qpos] = self._home_opening
         self.data.qpos[self._obj_qpos : self._obj_qpos + 3] = [xy[0], xy[1], self._rest_z]
         self.data.ctrl[:6] = q
-        self.data.ctrl[6] = HOME_OPENING
+        self.data.ctrl[6] = self._home_opening
         mujoco.mj_forward(self.model, self.data)
         self._episode_rng = rng
         self._steps = 0

@@ -92,4 +92,12 @@
     <position name="wrist_roll" joint="wrist_roll" kp="60" kv="1.5" ctrlrange="-2.5 2.5"/>
     <position name="opening" joint="opening" kp="1.5" kv="0.01" ctrlrange="0 0.4"/>
   </actuator>
+
+  <!-- Home, where every episode starts (before its seeded jitter): the arm's joints put the tip at
+       lerobot_chopsticks.layout's HOME_POSE with the sticks pitched HOME_PITCH and rolled HOME_ROLL,
+       as the nominal Pinocchio IK solves them (written to 17 digits, its exact floats); the opening
+       is HOME_OPENING. tests/test_sim_mjcf.py solves the IK again and compares. -->
+  <keyframe>
+    <key name="home" qpos="-6.091782061122305e-17 -1.5562148689409145 2.2194006659080374 0.03681329212506197 9.215686418198858e-17 0.3 0.12" ctrl="-6.091782061122305e-17 -1.5562148689409145 2.2194006659080374 0.03681329212506197 9.215686418198858e-17 0.3 0.12"/>
+  </keyframe>
 </mujoco>
