@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR
+
 pytestmark = pytest.mark.slow  # four lerobot-train runs, left out of the fast set (README)
 
 ROOT = Path(__file__).parent.parent
@@ -48,7 +50,7 @@ def test_tiny_bench_policies_reports_chunking_policies_beside_the_papers(tmp_pat
     train = found["train"]
     assert train["noise_bc"]["steady_steps_per_s"] > 0 and train["noise_bc"]["bare_loop_steps_per_s"] > 0
     for name in ("act", "diffusion"):
-        config = json.loads((ROOT / "configs" / f"{name}.json").read_text())
+        config = json.loads((CONFIGS_DIR / f"{name}.json").read_text())
         assert train[name]["batch_size"] == config["batch_size"]
         assert (train[name]["steps_logged"], train[name]["steps_kept"]) == (2, 1)
         assert train[name]["steps_per_s"] > 0
