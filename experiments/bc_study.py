@@ -91,6 +91,7 @@ def train(
     weights: np.ndarray | None = None,
     noise_scale: str = "std",
     cosine: bool = False,
+    grad_clip: float | None = None,
 ) -> BCNetwork:
     """The project's BC network trained on (states, actions) with its own loss and noise."""
     torch.manual_seed(seed)
@@ -120,6 +121,8 @@ def train(
         )
         opt.zero_grad()
         loss.backward()
+        if grad_clip is not None:  # lerobot-train clips at AdamConfig.grad_clip_norm (10)
+            torch.nn.utils.clip_grad_norm_(net.parameters(), grad_clip)
         opt.step()
         if schedule is not None:
             schedule.step()
@@ -475,6 +478,7 @@ def main() -> None:
     p.add_argument("--residual", action="store_true", help="BCSettings.residual_pose")
     p.add_argument("--opening-eta", type=float, default=None, help="BCSettings.opening_noise_eta")
     p.add_argument("--cosine", action="store_true", help="cosine-annealed learning rate to 0")
+    p.add_argument("--grad-clip", type=float, help="clip the gradient norm (lerobot-train: 10)")
     p.add_argument("--noise-scale", choices=["std", "var", "unit"], default="std", help="sigma_hat")
     p.add_argument("--save", type=Path, default=None, help="save the (last) network's state_dict here")
     p.add_argument("--load", type=Path, default=None, help="takeover: a network saved with --save")
@@ -506,6 +510,7 @@ def main() -> None:
             seed=args.seed,
             noise_scale=args.noise_scale,
             cosine=args.cosine,
+            grad_clip=args.grad_clip,
         )
 
     if args.mode == "open-loop":
