@@ -148,3 +148,19 @@ def test_import_is_cheap(tmp_path):
     # Beyond what LeRobot's own config modules cost, our config modules are a fraction of a second
     # even on a loaded 2-core machine; importing mujoco/pinocchio/datasets takes several seconds.
     assert found["seconds"] < 3.0, found
+
+
+def test_registering_the_plugin_imports_no_mujoco_pinocchio_or_matplotlib(tmp_path):
+    # LeRobot's register_third_party_plugins imports the repository root module in every
+    # lerobot-train / lerobot-eval process and async-env worker; MuJoCo, Pinocchio and matplotlib
+    # belong to the env and the tools, imported when they are used.
+    heavy = ("mujoco", "pinocchio", "matplotlib")
+    loaded = run_python(
+        f"""
+        import json, sys
+        import lerobot_policy_chopsticks  # what LeRobot's plugin discovery imports
+        print(json.dumps(sorted(m for m in sys.modules if m.split(".")[0] in {heavy!r})))
+        """,
+        tmp_path,
+    )
+    assert loaded == []
