@@ -37,6 +37,7 @@ from lerobot_chopsticks.policies.common.bc import (
 )
 from lerobot_chopsticks.policies.common.mlp import build_mlp
 from lerobot_chopsticks.policies.common.settings import BCSettings
+from lerobot_chopsticks.reproduce.report import wilson
 
 VALIDATION_START_SEED = 200_000
 DAGGER_START_SEED = 300_000
@@ -187,16 +188,6 @@ def evaluate(
     out = [rollout(env, policy, task, start_seed + i) for i in range(episodes)]
     env.close()
     return out
-
-
-def wilson(successes: int, n: int) -> tuple[float, float]:
-    """95 % Wilson score interval of a success rate, in percent."""
-    from scipy.stats import binomtest
-
-    if n == 0:
-        return (float("nan"), float("nan"))
-    ci = binomtest(successes, n).proportion_ci(method="wilson")
-    return (round(100 * ci.low, 1), round(100 * ci.high, 1))
 
 
 def summarise(episodes: list[Episode]) -> dict:

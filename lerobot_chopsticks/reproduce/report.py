@@ -98,7 +98,8 @@ def claim_tests(results: dict[str, dict[str, dict]]) -> list[dict]:
 
     tests = []
     for better, worse, claim in CLAIMS:
-        counts = {key: (sum(pooled(results, key)), len(pooled(results, key))) for key in (better, worse)}
+        trials = {key: pooled(results, key) for key in (better, worse)}
+        counts = {key: (sum(t), len(t)) for key, t in trials.items()}
         (k1, n1), (k2, n2) = counts[better], counts[worse]
         p = fisher_exact([[k1, n1 - k1], [k2, n2 - k2]], alternative="greater").pvalue
         tests.append(
