@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from lerobot.optim.schedulers import CosineDecayWithWarmupSchedulerConfig
 from torch import Tensor
 from torch.nn.functional import normalize
 
@@ -93,8 +94,13 @@ def train(
     noise_scale: str = "std",
     cosine: bool = False,
     grad_clip: float | None = None,
+    epoch_sampling: bool = False,
 ) -> BCNetwork:
-    """The project's BC network trained on (states, actions) with its own loss and noise."""
+    """The project's BC network trained on (states, actions) with its own loss and noise.
+
+    Batches are drawn with replacement, or with ``epoch_sampling`` as lerobot-train's
+    EpisodeAwareSampler does: a new permutation each epoch, its last short batch kept.
+    """
     torch.manual_seed(seed)
     s, a = to_frame(states, actions, frame)
     net = BCNetwork(settings.hidden_dims, settings.residual_pose)
@@ -105,12 +111,21 @@ def train(
     # (the paper's words), or 1 ("sigma = eta also achieves comparable performance").
     sigma_hat = {"std": std, "var": std.square(), "unit": torch.ones_like(std)}[noise_scale]
     opt = torch.optim.Adam(net.parameters(), lr=lr)
-    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps) if cosine else None
+    # --cosine: LeRobot's scheduler as a config's "scheduler" builds it (no warm-up, decay to 0).
+    schedule = (
+        CosineDecayWithWarmupSchedulerConfig(0, steps, lr, 0.0).build(opt, steps) if cosine else None
+    )
     gen = torch.Generator().manual_seed(seed)
     probs = None if weights is None else torch.as_tensor(weights / weights.sum(), dtype=torch.float64)
+    epoch_batches = iter(())
     net.train()
     for _ in range(steps):
-        if probs is None:
+        if epoch_sampling:
+            idx = next(epoch_batches, None)
+            if idx is None:
+                epoch_batches = iter(torch.randperm(len(s), generator=gen).split(batch))
+                idx = next(epoch_batches)
+        elif probs is None:
             idx = torch.randint(len(s), (batch,), generator=gen)
         else:
             idx = torch.multinomial(probs, batch, replacement=True, generator=gen)
@@ -470,6 +485,7 @@ def main() -> None:
     p.add_argument("--opening-eta", type=float, default=None, help="BCSettings.opening_noise_eta")
     p.add_argument("--cosine", action="store_true", help="cosine-annealed learning rate to 0")
     p.add_argument("--grad-clip", type=float, help="clip the gradient norm (lerobot-train: 10)")
+    p.add_argument("--epoch-sampling", action="store_true", help="lerobot-train's order: a permutation per epoch")
     p.add_argument("--noise-scale", choices=["std", "var", "unit"], default="std", help="sigma_hat")
     p.add_argument("--save", type=Path, default=None, help="save the (last) network's state_dict here")
     p.add_argument("--load", type=Path, default=None, help="takeover: a network saved with --save")
@@ -502,6 +518,7 @@ def main() -> None:
             noise_scale=args.noise_scale,
             cosine=args.cosine,
             grad_clip=args.grad_clip,
+            epoch_sampling=args.epoch_sampling,
         )
 
     if args.mode == "open-loop":

@@ -7,8 +7,11 @@
                                 replacement from the object-frame tensors): is it the policy?
     lerobot-batches SEED        the same loop on LeRobot's data path (LeRobotDataset, a shuffling
                                 DataLoader, the policy's pre-processor): is it the data path?
+    step-identity               lerobot-train's own first update (its batch, RNG state, policy and
+                                optimizer captured from inside `update_policy`) against the same
+                                update done by hand: do the two trainers differ in any step?
 
-Every agent is evaluated on bc_study's 25 validation placements (env seeds 200 000-200 024).
+Every agent of the first three modes is evaluated on bc_study's 25 validation placements (env seeds 200 000-200 024).
 ``--run`` is a `lerobot-chopsticks reproduce` output: its cube data and its bc_objc_noise config.
 """
 
@@ -37,10 +40,66 @@ def policy_for(run: Path, seed: int, meta):
     return cfg, make_policy(cfg, ds_meta=meta)
 
 
+def step_identity(root: Path) -> dict:
+    """Run lerobot-train for one step (configs/bc_objc_noise.json), capturing the inputs of its
+    update; redo that update with a bare Adam and LeRobot's clipping from the same RNG state."""
+    import copy
+    import tempfile
+
+    from lerobot.scripts import lerobot_train
+    from lerobot.utils.constants import ACTION, OBS_STATE
+
+    captured = {}
+    update_policy = lerobot_train.update_policy
+
+    def spy(tracker, policy, batch, optimizer, grad_clip_norm, *args, **kwargs):
+        captured.update(batch={k: v.clone() if torch.is_tensor(v) else v for k, v in batch.items()},
+                        before=copy.deepcopy(policy.state_dict()), rng=torch.get_rng_state(),
+                        clip=grad_clip_norm, policy=policy)
+        out = update_policy(tracker, policy, batch, optimizer, grad_clip_norm, *args, **kwargs)
+        captured["after"] = copy.deepcopy(policy.state_dict())
+        return out
+
+    configs = Path(__file__).parent.parent / "lerobot_chopsticks" / "configs"
+    argv = sys.argv
+    with tempfile.TemporaryDirectory() as tmp:
+        sys.argv = ["lerobot-train", f"--config_path={configs / 'bc_objc_noise.json'}",
+                    "--dataset.repo_id=local/chopsticks_cube", f"--dataset.root={root}",
+                    f"--output_dir={tmp}/out", "--steps=1", "--num_workers=0", "--save_checkpoint=false"]
+        lerobot_train.update_policy = spy
+        try:
+            lerobot_train.main()
+        finally:
+            lerobot_train.update_policy, sys.argv = update_policy, argv
+    batch, policy = captured["batch"], captured["policy"]
+    demos = bc_study.load_demos(root)
+    states, actions = bc_study.to_frame(demos.states, demos.actions, "object")
+    rows = batch["index"].long()
+    policy.load_state_dict(captured["before"])
+    torch.set_rng_state(captured["rng"])
+    opt = torch.optim.Adam(policy.parameters(), lr=policy.config.optimizer_lr)
+    policy.train()
+    loss, _ = policy.forward(batch)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(policy.parameters(), captured["clip"])
+    opt.step()
+    return {
+        "batch_state_vs_bc_study": (batch[OBS_STATE] - states[rows]).abs().max().item(),
+        "batch_action_vs_bc_study": (batch[ACTION] - actions[rows]).abs().max().item(),
+        "state_std_vs_bc_study": (policy.network.state_std - states.std(0)).abs().max().item(),
+        "update_by_hand_vs_lerobot_train": max(
+            (v - captured["after"][k]).abs().max().item() for k, v in policy.state_dict().items()
+        ),
+        "size_of_the_update": max(
+            (captured["after"][k] - v).abs().max().item() for k, v in captured["before"].items()
+        ),
+    }
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("mode", choices=["eval-checkpoint", "study-batches", "lerobot-batches"])
-    p.add_argument("args", nargs="+")
+    p.add_argument("mode", choices=["eval-checkpoint", "study-batches", "lerobot-batches", "step-identity"])
+    p.add_argument("args", nargs="*")
     p.add_argument("--run", type=Path, default=Path("outputs/reproduce"))
     p.add_argument("--steps", type=int, default=10_000)
     a = p.parse_args()
@@ -54,6 +113,9 @@ def main() -> None:
         path, task = Path(a.args[0]), a.args[1]
         policy = load_policy(ChopsticksEnvConfig(task=task), path)[1]
         print(json.dumps(validation(policy.network, task)))
+        return
+    if a.mode == "step-identity":
+        print(json.dumps(step_identity(a.run / "data" / "cube"), indent=1))
         return
     seed, root = int(a.args[0]), a.run / "data" / "cube"
     ds = LeRobotDataset("local/chopsticks_cube", root=root)

@@ -1,0 +1,114 @@
+"""Agent-to-agent spread on the Table I grid: more `lerobot-train` seeds of a run's rows (issue #11).
+
+A row of Table I is one trained agent. On the validation placements, cube agents of one
+configuration that differ only in their training seed succeed on 2 to 22 of 25 placements
+(docs/BC_EXPLORATIONS.md section 9), more than any difference between rows. This trains more agents
+of the given rows, each exactly as `reproduce` trains the row's own (its config, the run's data,
+`lerobot-train`) but with ``--seed=S``, and evaluates each on the first pass over the grid: the
+paper's 25 trials, the same placements and episode seeds as the run's own agent (seed 1000, the
+configs' seed), whose first 25 trials join the summary.
+
+    python experiments/agent_seeds.py --run outputs/full --agents bc_objc bc_objc_noise --seeds 1001 1002 1003
+
+Writes ``<run>/seeds/<agent>/<object>/s<seed>/`` (the checkpoint, ``train.log``, ``eval.json``)
+and ``<run>/seeds/summary.json``; agents already evaluated are skipped (resumable).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import mannwhitneyu
+
+from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS
+from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, SCALES, train_args
+from lerobot_chopsticks.reproduce.report import OBJECTS
+
+RUN_SEED = 1000  # the seed of every config in configs/: the run's own agents
+
+
+def agent_dir(run: Path, agent: str, obj: str, seed: int) -> Path:
+    return run / "seeds" / agent / obj / f"s{seed}"
+
+
+def train_and_evaluate(run: Path, agent: str, obj: str, seed: int) -> dict:
+    """One more agent of ``agent`` on ``obj``: lerobot-train with ``--seed``, then 25 grid trials."""
+    from lerobot_chopsticks.reproduce.evaluate import evaluate_policy
+    from lerobot_chopsticks.reproduce.pipeline import run_lerobot_train
+
+    out = agent_dir(run, agent, obj, seed)
+    scale = SCALES[json.loads((run / "scale.json").read_text())["scale"]]
+    args = [a for a in train_args(run, agent, obj, scale, CONFIGS_DIR) if not a.startswith("--output_dir")]
+    args += [f"--output_dir={out / 'train'}", f"--seed={seed}"]
+    checkpoint = out / "train" / "checkpoints" / "last" / "pretrained_model"
+    if not checkpoint.is_dir():
+        run_lerobot_train(args, out / "train.log", checkpoint)
+    result = evaluate_policy(obj, checkpoint, GRID_TRIALS, scale.episode_length)
+    record = {"agent": agent, "object": obj, "seed": seed, "successes": result.successes,
+              "seeds": result.seeds, "command": "lerobot-train " + " ".join(args)}
+    (out / "eval.json").write_text(json.dumps(record, indent=1))
+    return record
+
+
+def run_agent_successes(run: Path, agent: str, obj: str) -> list[bool]:
+    """The run's own agent on the first grid pass (its first 25 trials)."""
+    return json.loads((run / "eval" / agent / f"{obj}.json").read_text())["successes"][:GRID_TRIALS]
+
+
+def summarise(run: Path, agents: list[str], seeds: list[int]) -> dict:
+    """Per row and object: each agent's successes of 25; per row: each agent's pooled rate."""
+    summary: dict = {}
+    for agent in agents:
+        per_object = {}
+        for obj in OBJECTS:
+            counts = {RUN_SEED: sum(run_agent_successes(run, agent, obj))}
+            for seed in seeds:
+                path = agent_dir(run, agent, obj, seed) / "eval.json"
+                if path.is_file():
+                    counts[seed] = sum(json.loads(path.read_text())["successes"])
+            rates = 100 * np.array(list(counts.values())) / GRID_TRIALS
+            per_object[obj] = {"of_25": counts, "mean": round(float(rates.mean()), 1),
+                               "sd": round(float(rates.std(ddof=1)), 1) if len(rates) > 1 else None}
+        complete = [s for s in per_object[OBJECTS[0]]["of_25"] if all(s in per_object[o]["of_25"] for o in OBJECTS)]
+        pooled = {s: round(100 * sum(per_object[o]["of_25"][s] for o in OBJECTS) / (GRID_TRIALS * len(OBJECTS)), 1)
+                  for s in complete}
+        summary[agent] = {"objects": per_object, "pooled_by_seed": pooled}
+    if "bc_objc" in summary and "bc_objc_noise" in summary:
+        a, b = (list(summary[r]["pooled_by_seed"].values()) for r in ("bc_objc_noise", "bc_objc"))
+        if len(a) > 1 and len(b) > 1:
+            summary["noise_helps_bc_agent_level"] = {
+                "test": "one-sided Mann-Whitney U over agents' pooled rates",
+                "p": round(float(mannwhitneyu(a, b, alternative="greater").pvalue), 3),
+            }
+    return summary
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--run", type=Path, required=True, help="a `lerobot-chopsticks reproduce` output")
+    p.add_argument("--agents", nargs="+", default=["bc_objc", "bc_objc_noise"])
+    p.add_argument("--seeds", nargs="+", type=int, default=[1001, 1002, 1003])
+    p.add_argument("--workers", type=int, default=2)
+    a = p.parse_args()
+    jobs = [(agent, obj, seed) for seed in a.seeds for agent in a.agents for obj in OBJECTS
+            if not (agent_dir(a.run, agent, obj, seed) / "eval.json").is_file()]
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(a.workers, mp_context=context) as pool:
+        futures = {pool.submit(train_and_evaluate, a.run, *job): job for job in jobs}
+        for i, future in enumerate(as_completed(futures), 1):
+            record = future.result()
+            print(f"[{i}/{len(jobs)}] {record['agent']} {record['object']} seed {record['seed']}: "
+                  f"{sum(record['successes'])}/{GRID_TRIALS}", flush=True)
+    summary = summarise(a.run, a.agents, a.seeds)
+    (a.run / "seeds" / "summary.json").parent.mkdir(parents=True, exist_ok=True)
+    (a.run / "seeds" / "summary.json").write_text(json.dumps(summary, indent=1))
+    print(json.dumps(summary, indent=1))
+
+
+if __name__ == "__main__":
+    main()
