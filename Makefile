@@ -6,7 +6,7 @@ setup:
 
 # Main job: the quick reproduction of the paper (issue #7), printing Table I at the end.
 demo: setup
-	MUJOCO_GL=egl .venv/bin/lerobot-chopsticks reproduce --quick --out outputs/quick
+	MUJOCO_GL=egl .venv/bin/lerobot-chopsticks reproduce --scale=quick --output_dir=outputs/quick
 
 lint: setup
 	.venv/bin/ruff check .

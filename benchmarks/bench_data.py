@@ -47,8 +47,8 @@ OBJECTS = ("cube", "ball20", "ball14")
 
 def _collect(root: Path, task: str, episodes: int, workers: int) -> dict:
     start = time.perf_counter()
-    args = ["collect", "--task", task, "--episodes", str(episodes), "--workers", str(workers)]
-    code = main([*args, "--root", str(root), "--repo-id", f"bench/{task}", "--no-progress"])
+    args = ["collect", f"--env.task={task}", f"--episodes={episodes}", f"--workers={workers}"]
+    code = main([*args, f"--dataset.root={root}", f"--dataset.repo_id=bench/{task}", "--progress=false"])
     seconds = time.perf_counter() - start
     if code != 0:
         raise RuntimeError(f"collect exited with {code}")
@@ -112,7 +112,8 @@ def bench_convert(work: Path, files: int, length: int) -> dict:
     frames = files * length
 
     start = time.perf_counter()
-    assert main(["convert", str(src), "--root", str(work / "converted"), "--repo-id", "bench/convert"]) == 0
+    dataset = [f"--dataset.root={work / 'converted'}", "--dataset.repo_id=bench/convert"]
+    assert main(["convert", f"--src={src}", *dataset]) == 0
     convert_s = time.perf_counter() - start
 
     # The same arrays straight to one parquet file with pyarrow: the floor of any writer.

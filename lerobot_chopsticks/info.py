@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import argparse
+from dataclasses import dataclass
 
 OUR_MODULE_PREFIX = "lerobot_chopsticks."
 
@@ -32,12 +32,13 @@ def registered_types() -> dict[str, list[str]]:
     }
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    del parser  # no options
+@dataclass
+class InfoConfig:
+    """No options."""
 
 
-def run(args: argparse.Namespace) -> int:
-    del args
+def run(cfg: InfoConfig) -> int:
+    del cfg
     for kind, names in registered_types().items():
         print(f"{kind:>12}: {', '.join(names) or '(none)'}")
     return 0

@@ -27,7 +27,14 @@ def run(args: list[str], cwd: Path) -> str:
     return output
 
 
-COLLECT = ["collect", "--task", "cube", "--episodes", "1", "--workers", "1", "--root", "ds", "--no-progress"]
+COLLECT = [
+    "collect",
+    "--env.task=cube",
+    "--episodes=1",
+    "--workers=1",
+    "--dataset.root=ds",
+    "--progress=false",
+]
 EVAL = [
     "--env.type=chopsticks",
     "--env.episode_length=30",
@@ -41,7 +48,9 @@ EVAL = [
 @pytest.mark.parametrize(
     "args",
     [
-        pytest.param(["-m", "lerobot_chopsticks.cli", *COLLECT, "--repo-id", "local/cube"], id="collect"),
+        pytest.param(
+            ["-m", "lerobot_chopsticks.cli", *COLLECT, "--dataset.repo_id=local/cube"], id="collect"
+        ),
         pytest.param(["-m", "lerobot.scripts.lerobot_eval", *EVAL], id="lerobot-eval"),
     ],
 )

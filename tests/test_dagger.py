@@ -12,11 +12,11 @@ from lerobot_chopsticks.reproduce.dagger import data_dir, relabelled, repo_id, r
 from lerobot_chopsticks.sim.expert import ScriptedExpert
 
 LENGTH = 40  # steps per rollout: the barely trained agent never succeeds, so each runs to the end
-TINY = ["--episodes-per-round", "2", "--demos", "1", "--steps", "20", "--episode-length", str(LENGTH)]
+TINY = ["--episodes_per_round=2", "--demos=1", "--steps=20", f"--episode_length={LENGTH}"]
 
 
 def dagger(out, *flags: str) -> int:
-    return main(["dagger", "--task", "cube", "--out", str(out), "--rounds", "1", "--workers", "1", *flags])
+    return main(["dagger", "--task=cube", f"--output_dir={out}", "--rounds=1", "--workers=1", *flags])
 
 
 @pytest.fixture(scope="module")
@@ -68,17 +68,17 @@ def test_a_rerun_skips_the_finished_rounds_and_prints_them(tiny_run, capsys):
 
 @pytest.mark.slow
 def test_other_settings_in_the_same_directory_are_refused(tiny_run, capsys):
-    assert dagger(tiny_run, *TINY[:-1], "50") == 2
-    assert "--episode-length 40 -> 50" in capsys.readouterr().err
+    assert dagger(tiny_run, *TINY, "--episode_length=50") == 2
+    assert "episode_length 40 -> 50" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
     "flags, message",
     [
-        (["--rounds", "0"], "--rounds and --steps must be at least 1"),
-        (["--episodes-per-round", "0"], "--episodes-per-round must be between 1 and 10000"),
-        (["--demos", "nowhere"], "--demos nowhere: neither a count nor a LeRobotDataset"),
-        (["--config", "nowhere.json"], "--config nowhere.json: no such file"),
+        (["--rounds=0"], "rounds and steps must be at least 1"),
+        (["--episodes_per_round=0"], "episodes_per_round must be between 1 and 10000"),
+        (["--demos=nowhere"], "demos=nowhere: neither a count nor a LeRobotDataset"),
+        (["--config=nowhere.json"], "config=nowhere.json: no such file"),
     ],
 )
 def test_bad_arguments_are_named(tmp_path, capsys, flags, message):

@@ -20,15 +20,14 @@ def _offline(monkeypatch):
 
 
 def collect(root, *flags: str) -> int:
-    return main(
-        ["collect", "--task", "ball14", "--root", str(root), "--repo-id", REPO, "--no-progress", *flags]
-    )
+    dataset = [f"--dataset.root={root}", f"--dataset.repo_id={REPO}"]
+    return main(["collect", "--env.task=ball14", *dataset, "--progress=false", *flags])
 
 
 def test_two_workers_give_the_same_dataset_as_one_and_append_continues_the_seeds(tmp_path):
     one, two = tmp_path / "one", tmp_path / "two"
-    assert collect(one, "--episodes", "2", "--workers", "1") == 0
-    assert collect(two, "--episodes", "2", "--workers", "2") == 0
+    assert collect(one, "--episodes=2", "--workers=1") == 0
+    assert collect(two, "--episodes=2", "--workers=2") == 0
     data = "data/chunk-000/file-000.parquet"
     assert pq.read_table(one / data).equals(pq.read_table(two / data))
     infos = read_episode_infos(one)
@@ -42,15 +41,28 @@ def test_two_workers_give_the_same_dataset_as_one_and_append_continues_the_seeds
     assert ds.meta.fps == 100 and list(ds.meta.tasks.index) == [task_string("ball14")]
     assert ds.meta.total_frames == sum(ds.meta.episodes["length"]) and ds.meta.total_frames > 100
 
-    assert collect(one, "--episodes", "1", "--workers", "1", "--append") == 0
+    assert collect(one, "--episodes=1", "--workers=1", "--dataset.append=true") == 0
     appended = read_episode_infos(one)
     assert appended[:2] == infos and appended[2].seed > max(i.seed for i in infos)
+
+
+def test_the_command_writes_what_the_typed_entry_point_writes(tmp_path):
+    from lerobot_chopsticks.data.collect import CollectEnvConfig, collect_dataset
+
+    cli, typed = tmp_path / "cli", tmp_path / "typed"
+    assert collect(cli, "--episodes=1", "--workers=1", "--env.model_error=0.5", "--seed_start=3") == 0
+    env_cfg = CollectEnvConfig(task="ball14", model_error=0.5)
+    collect_dataset(env_cfg, 1, typed, REPO, 1, seed_start=3, progress=False)
+    data = "data/chunk-000/file-000.parquet"
+    assert pq.read_table(cli / data).equals(pq.read_table(typed / data))
+    assert read_episode_infos(cli) == read_episode_infos(typed)
+    assert [(i.seed, i.placement) for i in read_episode_infos(cli)] == [(3, "random")]
 
 
 def test_failures_are_counted_by_reason_and_nothing_is_written(tmp_path, capsys):
     root = tmp_path / "ds"
     # 30 steps are far too short to pick up the ball: every episode times out.
-    assert collect(root, "--episodes", "2", "--max-attempts", "2", "--episode-length", "30") == 1
+    assert collect(root, "--episodes=2", "--max_attempts=2", "--env.episode_length=30") == 1
     captured = capsys.readouterr()
     assert "no valid trajectory" in captured.err
     assert "simulated 2 episodes (seeds from 0): kept 0, dropped 2 (2 timeout)" in captured.out
@@ -59,7 +71,7 @@ def test_failures_are_counted_by_reason_and_nothing_is_written(tmp_path, capsys)
 
 def test_an_env_that_cannot_start_stops_collection(tmp_path, capsys):
     root = tmp_path / "ds"
-    assert collect(root, "--episodes", "1", "--workers", "1", "--actuation-noise", "-1") == 1
+    assert collect(root, "--episodes=1", "--workers=1", "--env.actuation_noise=-1") == 1
     assert "the simulation could not start" in capsys.readouterr().err
     assert not root.exists()
 
@@ -67,8 +79,8 @@ def test_an_env_that_cannot_start_stops_collection(tmp_path, capsys):
 def test_video_adds_the_camera_stream_through_lerobots_encoder(tmp_path, monkeypatch):
     monkeypatch.setenv("MUJOCO_GL", "egl")
     root = tmp_path / "ds"
-    size = ("--observation-width", "64", "--observation-height", "48")
-    assert collect(root, "--episodes", "1", "--workers", "1", "--video", *size) == 0
+    size = ("--env.observation_width=64", "--env.observation_height=48")
+    assert collect(root, "--episodes=1", "--workers=1", "--video=true", *size) == 0
     ds = LeRobotDataset(REPO, root=root)
     feature = ds.meta.features["observation.images.front"]
     assert feature["dtype"] == "video" and tuple(feature["shape"]) == (48, 64, 3)
@@ -86,7 +98,7 @@ def test_a_failed_overwrite_keeps_the_old_dataset_byte_identical(tmp_path, capsy
     write_dataset([synthetic_trajectory(seed, length=20) for seed in range(3)], root, REPO, "ball14")
     before = files(root)
     # One attempt cannot give 2 episodes: the run fails, the old dataset stays, the new one goes beside.
-    assert collect(root, "--overwrite", "--episodes", "2", "--max-attempts", "1", "--workers", "1") == 1
+    assert collect(root, "--dataset.overwrite=true", "--episodes=2", "--max_attempts=1", "--workers=1") == 1
     assert files(root) == before
     err = capsys.readouterr().err
     assert f"{root} was left as it was" in err and str(partial_path(root)) in err
@@ -95,8 +107,8 @@ def test_a_failed_overwrite_keeps_the_old_dataset_byte_identical(tmp_path, capsy
 
 
 def test_max_attempts_must_be_positive(tmp_path, capsys):
-    assert collect(tmp_path / "ds", "--episodes", "1", "--max-attempts", "0") == 2
-    assert "--max-attempts must be at least 1" in capsys.readouterr().err
+    assert collect(tmp_path / "ds", "--episodes=1", "--max_attempts=0") == 2
+    assert "max_attempts must be at least 1" in capsys.readouterr().err
 
 
 DART = (0.002, 0.01)  # tip position std per axis (m), opening std (rad)
@@ -141,8 +153,8 @@ def test_dart_records_the_clean_expert_labels_and_executes_them_with_seeded_nois
 
 def test_dart_collection_writes_the_clean_labels_and_off_writes_the_plain_episode(tmp_path):
     off, on = tmp_path / "off", tmp_path / "on"
-    assert collect(off, "--episodes", "1", "--workers", "1") == 0
-    assert collect(on, "--episodes", "1", "--workers", "1", "--dart-noise", "0.002,0.01") == 0
+    assert collect(off, "--episodes=1", "--workers=1") == 0
+    assert collect(on, "--episodes=1", "--workers=1", "--dart_noise=[0.002,0.01]") == 0
     for root, dart in ((off, None), (on, DART)):
         traj, _ = dart_episode(0, dart)
         frames = LeRobotDataset(REPO, root=root).hf_dataset.with_format("numpy")[:]
@@ -153,5 +165,5 @@ def test_dart_collection_writes_the_clean_labels_and_off_writes_the_plain_episod
 
 def test_dart_noise_must_be_two_non_negative_stds(tmp_path, capsys):
     with pytest.raises(SystemExit):
-        collect(tmp_path / "ds", "--dart-noise", "0.002,-1")
-    assert "noise std must be finite and >= 0" in capsys.readouterr().err
+        collect(tmp_path / "ds", "--dart_noise=[0.002,-1]")
+    assert "dart_noise: each std must be finite and >= 0" in capsys.readouterr().err

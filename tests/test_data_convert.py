@@ -49,8 +49,11 @@ def make_raw(src: Path, seeds=(0, 1, 2), suffixes=(".npz", ".csv", ".parquet"), 
     return trajs
 
 
+OVERWRITE, APPEND, SKIP_INVALID = "--dataset.overwrite=true", "--dataset.append=true", "--skip_invalid=true"
+
+
 def convert(src: Path, root: Path, *flags: str) -> int:
-    return main(["convert", str(src), "--root", str(root), "--repo-id", REPO, *flags])
+    return main(["convert", f"--src={src}", f"--dataset.root={root}", f"--dataset.repo_id={REPO}", *flags])
 
 
 def no_leftovers(root: Path) -> bool:
@@ -70,7 +73,7 @@ def episode_arrays(ds: LeRobotDataset, episode: int) -> tuple[np.ndarray, np.nda
 def test_round_trip_metadata_and_dataloader(tmp_path):
     trajs = make_raw(tmp_path / "raw")
     root = tmp_path / "ds"
-    assert convert(tmp_path / "raw", root, "--task", "ball14") == 0
+    assert convert(tmp_path / "raw", root, "--task=ball14") == 0
 
     ds = LeRobotDataset(REPO, root=root)
     assert ds.meta.fps == FPS and ds.meta.robot_type == "chopsticks"
@@ -235,7 +238,7 @@ def test_each_invalid_input_aborts_with_located_error_and_writes_nothing(tmp_pat
     bad_path, expected = INVALID[case](src)
     root = tmp_path / "out" / "ds"
     root.parent.mkdir()
-    assert convert(src, root, "--task", "ball14") == 1
+    assert convert(src, root, "--task=ball14") == 1
     err = capsys.readouterr().err
     assert f"invalid: {bad_path}" in err and expected in err
     assert no_leftovers(root)
@@ -246,7 +249,7 @@ def test_skip_invalid_converts_the_rest_and_reports(tmp_path, capsys):
     trajs = make_raw(src, seeds=(0, 1), suffixes=(".npz", ".csv"))
     bad = [_quat(src)[0], _truncated(src)[0], _duplicate(src)[0]]
     root = tmp_path / "ds"
-    assert convert(src, root, "--skip-invalid") == 0  # object taken from the files
+    assert convert(src, root, SKIP_INVALID) == 0  # object taken from the files
     err = capsys.readouterr().err
     assert all(f"invalid: {path}" in err for path in bad)
     assert [i.trajectory_id for i in read_episode_infos(root)] == [t.info.trajectory_id for t in trajs]
@@ -260,9 +263,9 @@ def test_existing_dataset_needs_overwrite_and_survives_a_failed_overwrite(tmp_pa
     before = sorted(p.read_bytes() for p in root.rglob("*.parquet"))
     assert convert(tmp_path / "b", root) == 1  # exists: refused
     _quat(tmp_path / "b")
-    assert convert(tmp_path / "b", root, "--overwrite") == 1  # invalid input: old dataset untouched
+    assert convert(tmp_path / "b", root, OVERWRITE) == 1  # invalid input: old dataset untouched
     assert sorted(p.read_bytes() for p in root.rglob("*.parquet")) == before
-    assert convert(tmp_path / "b", root, "--overwrite", "--skip-invalid") == 0
+    assert convert(tmp_path / "b", root, OVERWRITE, SKIP_INVALID) == 0
     assert [i.seed for i in read_episode_infos(root)] == [5, 6]
 
 
@@ -272,8 +275,8 @@ def test_append_keeps_earlier_episodes(tmp_path):
     root = tmp_path / "ds"
     assert convert(tmp_path / "a", root) == 0
     old_files = {p.relative_to(root): p.read_bytes() for p in (root / "data").rglob("*.parquet")}
-    assert convert(tmp_path / "b", root, "--append") == 0
-    assert convert(tmp_path / "b", root, "--append") == 1  # the same trajectory again: duplicate id
+    assert convert(tmp_path / "b", root, APPEND) == 0
+    assert convert(tmp_path / "b", root, APPEND) == 1  # the same trajectory again: duplicate id
 
     assert {
         p.relative_to(root): p.read_bytes()
@@ -298,7 +301,7 @@ def test_append_refuses_another_object(tmp_path, capsys):
     make_raw(tmp_path / "b", seeds=(1,), suffixes=(".npz",), object="cube")
     root = tmp_path / "ds"
     assert convert(tmp_path / "a", root) == 0
-    assert convert(tmp_path / "b", root, "--append") == 1
+    assert convert(tmp_path / "b", root, APPEND) == 1
     assert "cannot append object 'cube'" in capsys.readouterr().err
     assert LeRobotDataset(REPO, root=root).meta.total_episodes == 1
 
@@ -383,10 +386,10 @@ def test_append_to_a_recorded_dataset_is_refused_until_upgraded(tmp_path, capsys
     root = tmp_path / "recorded"
     states = record_like_lerobot_record(root, [synthetic_trajectory(7, length=15)])
     make_raw(tmp_path / "raw", seeds=(0,), suffixes=(".csv",))
-    assert convert(tmp_path / "raw", root, "--append") == 1
-    assert f"lerobot-chopsticks upgrade {root.resolve()}" in capsys.readouterr().err
+    assert convert(tmp_path / "raw", root, APPEND) == 1
+    assert f"lerobot-chopsticks upgrade --root={root.resolve()}" in capsys.readouterr().err
 
-    assert main(["upgrade", str(root)]) == 0
+    assert main(["upgrade", f"--root={root}"]) == 0
     assert "added observation.environment_state" in capsys.readouterr().out
     upgraded = LeRobotDataset(REPO, root=root)
     env_states = np.stack(upgraded.hf_dataset["observation.environment_state"])
@@ -394,10 +397,10 @@ def test_append_to_a_recorded_dataset_is_refused_until_upgraded(tmp_path, capsys
     assert upgraded.meta.stats["observation.environment_state"]["max"].tolist() == (
         states[:, OBJECT].max(0).tolist()
     )
-    assert main(["upgrade", str(root)]) == 0
+    assert main(["upgrade", f"--root={root}"]) == 0
     assert "already has" in capsys.readouterr().out
 
-    assert convert(tmp_path / "raw", root, "--append") == 0
+    assert convert(tmp_path / "raw", root, APPEND) == 0
     assert [(i.trajectory_id, i.object) for i in read_episode_infos(root)] == [
         ("episode_0", ""),
         ("synthetic_0", "ball14"),
@@ -412,7 +415,7 @@ def test_upgrade_gives_the_dataset_the_writer_writes(tmp_path):
     new, upgraded = tmp_path / "new", tmp_path / "upgraded"
     write_dataset(trajs, new, REPO, "ball14")
     record_like_lerobot_record(upgraded, trajs)
-    assert main(["upgrade", str(upgraded)]) == 0
+    assert main(["upgrade", f"--root={upgraded}"]) == 0
 
     def table(root, pattern):
         (path,) = sorted(root.glob(pattern))
@@ -459,7 +462,7 @@ def test_a_run_killed_during_the_swap_gets_the_previous_dataset_back(tmp_path):
     assert convert(tmp_path / "a", root) == 0
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True)
     root.rename(_staging(root, "killed", int(dead.stdout)) / "previous")  # killed between the renames
-    assert convert(tmp_path / "b", root, "--append") == 0
+    assert convert(tmp_path / "b", root, APPEND) == 0
     assert [i.seed for i in read_episode_infos(root)] == [0, 1]
     assert not [p for p in tmp_path.iterdir() if ".staging-" in p.name]
 
@@ -489,7 +492,7 @@ def test_ctrl_c_while_writing_keeps_the_old_dataset_and_says_so(tmp_path, capsys
 
     monkeypatch.setattr(writer, "_save_episode", interrupted_on_the_second_episode)
     capsys.readouterr()
-    assert convert(tmp_path / "b", root, "--overwrite") == 130
+    assert convert(tmp_path / "b", root, OVERWRITE) == 130
     assert capsys.readouterr().err.splitlines() == [
         f"interrupted: {root} is as it was before this run; the unfinished new dataset was removed"
     ]

@@ -1,4 +1,4 @@
-"""Features shared with lerobot-record, and --push-to-hub up to the network call."""
+"""Features shared with lerobot-record, and --dataset.push_to_hub=true up to the network call."""
 
 from __future__ import annotations
 
@@ -57,9 +57,8 @@ def test_push_to_hub_uploads_through_lerobot_with_a_card(tmp_path, monkeypatch):
     write_raw(synthetic_trajectory(0, length=20), src / "a.npz", 100)
     root = tmp_path / "ds"
     repo = "tester/chopsticks_ball14"
-    assert (
-        main(["convert", str(src), "--root", str(root), "--repo-id", repo, "--push-to-hub", "--private"]) == 0
-    )
+    dataset = [f"--dataset.root={root}", f"--dataset.repo_id={repo}", "--dataset.push_to_hub=true"]
+    assert main(["convert", f"--src={src}", *dataset, "--dataset.private=true"]) == 0
 
     calls = dict(FakeHfApi.calls)
     assert calls["create_repo"]["repo_id"] == repo and calls["create_repo"]["private"] is True

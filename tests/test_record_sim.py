@@ -112,7 +112,7 @@ def test_record_writes_the_collectors_features_once_upgraded(recorded, capsys):
     states = np.stack([np.asarray(s) for s in recorded.hf_dataset[OBS_STATE]])
     assert states[-1, 0] > states[0, 0] + 1e-3
 
-    assert cli_main(["upgrade", str(recorded.root)]) == 0
+    assert cli_main(["upgrade", f"--root={recorded.root}"]) == 0
     upgraded = LeRobotDataset(REPO_ID, root=recorded.root)
     assert comparable(upgraded.meta.features) == {**expected, OBS_ENV_STATE: env_state}
     np.testing.assert_array_equal(np.stack(upgraded.hf_dataset[OBS_ENV_STATE]), states[:, OBJECT])

@@ -9,7 +9,7 @@ from lerobot_chopsticks.reproduce.report import OBJECTS, ROWS
 
 
 def run_tiny(out):
-    return main(["reproduce", "--scale", "tiny", "--out", str(out), "--workers", "1", "--skip-noise-gym"])
+    return main(["reproduce", "--scale=tiny", f"--output_dir={out}", "--workers=1", "--skip_noise_gym=true"])
 
 
 @pytest.fixture(scope="module")
@@ -48,17 +48,16 @@ def test_a_resumed_run_skips_finished_stages(tiny_run):
     assert rerun == ["eval__bc_objc__ball14.json", "report.json"]
 
 
-def test_scale_defaults_to_the_papers():
-    import argparse
+def test_scale_defaults_to_the_papers(capsys):
+    from lerobot_chopsticks.cli import parse_config
+    from lerobot_chopsticks.reproduce.pipeline import SCALES, ReproduceConfig
 
-    from lerobot_chopsticks.reproduce.pipeline import SCALES, add_arguments
-
-    parser = argparse.ArgumentParser()
-    add_arguments(parser)
-    assert parser.parse_args([]).scale == "full"
-    assert parser.parse_args(["--quick"]).scale == "quick"
-    assert parser.parse_args(["--scale", "tiny"]).scale == "tiny"
+    assert parse_config(ReproduceConfig, [], "reproduce").scale == "full"
+    assert parse_config(ReproduceConfig, ["--scale=quick"], "reproduce").scale == "quick"
     assert SCALES["full"].demos == 500 and SCALES["full"].trials == 100
+    with pytest.raises(SystemExit):
+        parse_config(ReproduceConfig, ["--scale=huge"], "reproduce")
+    assert "scale must be one of full, quick, tiny; got 'huge'" in capsys.readouterr().err
 
 
 def test_job_records_count_run_time_not_queue_time(tmp_path):

@@ -1,5 +1,5 @@
-"""``lerobot-chopsticks collect --task ball14 --root DIR --repo-id USER/NAME``: scripted-expert
-demonstrations from the MuJoCo sim as a LeRobotDataset (one dataset per object).
+"""``lerobot-chopsticks collect --env.task=ball14 --dataset.root=DIR --dataset.repo_id=USER/NAME``:
+scripted-expert demonstrations from the MuJoCo sim as a LeRobotDataset (one dataset per object).
 
 Worker processes run whole episodes at simulation speed (seed ``s`` -> ``env.reset(seed=s)``,
 ``expert.reset(s)``); the main process takes their results in seed order, keeps the first
@@ -7,33 +7,27 @@ Worker processes run whole episodes at simulation speed (seed ``s`` -> ``env.res
 give the same dataset. Dropped episodes are counted by reason (timeout, physics_error,
 failed, error, invalid).
 
-``--dart-noise POS_M,OPENING_RAD`` collects DART demonstrations (Laskey et al. 2017): the env
+``--dart_noise=[POS_M,OPENING_RAD]`` collects DART demonstrations (Laskey et al. 2017): the env
 executes the expert's action plus zero-mean Gaussian noise on the tip position (std per axis, m)
 and the opening (rad), while the dataset records the expert's clean action as the label.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import signal
 import sys
 from collections import Counter, deque
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from lerobot_chopsticks.data.options import (
-    add_output_arguments,
-    interrupted_message,
-    output_error,
-    write_mode,
-)
+from lerobot_chopsticks.data.options import OutputDatasetConfig, interrupted_message, output_error
 from lerobot_chopsticks.data.trajectory import EpisodeInfo, RawDataError, Trajectory, dart_source
+from lerobot_chopsticks.env_settings import DEFAULTS
 from lerobot_chopsticks.envs import ChopsticksEnvConfig
-from lerobot_chopsticks.envs.configuration_chopsticks import PLACEMENTS
 from lerobot_chopsticks.layout import ACTION_DIM, OPENING, POS
 
 PAPER_EPISODES = 500  # successful demonstrations per object (paper, Appendix A)
@@ -42,67 +36,44 @@ PAPER_EPISODES = 500  # successful demonstrations per object (paper, Appendix A)
 DART_STREAM = 1
 
 
-def dart_noise(text: str) -> tuple[float, float]:
-    """``POS_M,OPENING_RAD`` -> (tip position std per axis in m, opening std in rad)."""
-    try:
-        pos_std, opening_std = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected POS_M,OPENING_RAD (e.g. 0.002,0.01), got {text!r}"
-        ) from None
-    if not (0 <= pos_std < np.inf and 0 <= opening_std < np.inf):
-        raise argparse.ArgumentTypeError(f"noise std must be finite and >= 0, got {text!r}")
-    return pos_std, opening_std
+@dataclass
+class CollectEnvConfig(ChopsticksEnvConfig):
+    """The env of the demonstrations: ``--env.task`` is required and the placement is random (the
+    EnvConfig's default, the grid, is the evaluation's). Not registered: ``--env.type`` stays
+    the one "chopsticks"."""
+
+    # cube, ball20 or ball14 (required)
+    task: str | None = None
+    # random on the plate, or grid: cell seed mod 25
+    placement: str = DEFAULTS.placement
 
 
-# The EnvConfig fields that ``collect`` takes as flags (``--model-error`` sets ``model_error``), with
-# their help; their defaults are the EnvConfig's. ``--placement`` is the one other.
-ENV_ARGUMENTS: dict[str, str] = {
-    "model_error": "kinematic model error scale",
-    "model_error_seed": "which simulated robot",
-    "actuation_noise": "joint-target noise std",
-    "episode_length": "steps before a timeout",
-    "observation_width": "--video",
-    "observation_height": "--video",
-}
+@dataclass
+class CollectConfig:
+    """Scripted-expert demonstrations from the MuJoCo sim as a LeRobotDataset."""
 
+    dataset: OutputDatasetConfig
+    # A factory that raises without env.task: parsing without --env.task says so, by name.
+    env: CollectEnvConfig = field(default_factory=CollectEnvConfig)
+    # successful episodes to keep (the paper's 500)
+    episodes: int = PAPER_EPISODES
+    # give up after this many episodes (None: 3 x episodes + 10)
+    max_attempts: int | None = None
+    # simulation processes
+    workers: int = min(2, os.cpu_count() or 1)
+    # first env seed (None: 0, or after the largest seed when appending)
+    seed_start: int | None = None
+    # add the rendered camera (env.camera, env.observation_width x env.observation_height) as a video stream
+    video: bool = False
+    # DART: [POS_M,OPENING_RAD], execute the expert's action plus Gaussian noise of these stds (tip
+    # position per axis in m, opening in rad) and record the clean action (None: off)
+    dart_noise: tuple[float, float] | None = None
+    # show a progress bar
+    progress: bool = True
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--task", required=True, metavar="OBJECT", help="cube, ball20 or ball14")
-    parser.add_argument(
-        "--episodes",
-        type=int,
-        default=PAPER_EPISODES,
-        help="successful episodes to keep (default: the paper's 500)",
-    )
-    parser.add_argument(
-        "--max-attempts", type=int, help="give up after this many episodes (default: 3 x --episodes + 10)"
-    )
-    parser.add_argument(
-        "--workers", type=int, default=min(2, os.cpu_count() or 1), help="simulation processes"
-    )
-    parser.add_argument(
-        "--seed-start", type=int, help="first env seed (default: 0, or after the largest seed when appending)"
-    )
-    env_defaults = ChopsticksEnvConfig()
-    env = parser.add_argument_group("environment (fields of the EnvConfig 'chopsticks')")
-    # Demonstrations are placed at random (the EnvConfig's default, the grid, is the evaluation's).
-    env.add_argument("--placement", choices=PLACEMENTS, default="random")
-    for name, help_text in ENV_ARGUMENTS.items():
-        default = getattr(env_defaults, name)
-        env.add_argument(f"--{name.replace('_', '-')}", type=type(default), default=default, help=help_text)
-    parser.add_argument(
-        "--video", action="store_true", help="add the rendered 'front' camera as a video stream"
-    )
-    parser.add_argument(
-        "--dart-noise",
-        type=dart_noise,
-        metavar="POS_M,OPENING_RAD",
-        help="DART: execute the expert's action plus Gaussian noise of these stds (tip position per "
-        "axis in m, opening in rad) and record the clean action (default: off)",
-    )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_output_arguments(parser)
+    def __post_init__(self):
+        if self.dart_noise is not None and not all(0 <= std < np.inf for std in self.dart_noise):
+            raise ValueError(f"dart_noise: each std must be finite and >= 0, got {list(self.dart_noise)}")
 
 
 @dataclass(frozen=True)
@@ -309,7 +280,7 @@ def collect_dataset(
 
     task = env_cfg.task
     if episodes < 1 or workers < 1 or (max_attempts is not None and max_attempts < 1):
-        raise ValueError("--episodes, --workers and --max-attempts must be at least 1")
+        raise ValueError("episodes, workers and max_attempts must be at least 1")
     root = Path(root)
     if seed_start is None:
         existing_seeds = [i.seed for i in read_episode_infos(root)] if mode == "append" else []
@@ -358,35 +329,22 @@ def collect_dataset(
     return result
 
 
-def env_config_from_args(args: argparse.Namespace) -> ChopsticksEnvConfig:
-    """The ``ChopsticksEnvConfig`` that the environment arguments of ``add_arguments`` describe."""
-    return ChopsticksEnvConfig(
-        task=args.task, placement=args.placement, **{name: getattr(args, name) for name in ENV_ARGUMENTS}
-    )
-
-
-def run(args: argparse.Namespace) -> int:
+def run(cfg: CollectConfig) -> int:
     from lerobot_chopsticks.data.hub import push_dataset
-    from lerobot_chopsticks.data.writer import task_string
 
-    try:
-        task_string(args.task)
-    except ValueError as err:
-        print(str(err), file=sys.stderr)
-        return 2
     try:
         result = collect_dataset(
-            env_config_from_args(args),
-            args.episodes,
-            args.root,
-            args.repo_id,
-            args.workers,
-            mode=write_mode(args),
-            seed_start=args.seed_start,
-            max_attempts=args.max_attempts,
-            video=args.video,
-            dart_noise=args.dart_noise,
-            progress=not args.no_progress,
+            cfg.env,
+            cfg.episodes,
+            cfg.dataset.root,
+            cfg.dataset.repo_id,
+            cfg.workers,
+            mode=cfg.dataset.mode,
+            seed_start=cfg.seed_start,
+            max_attempts=cfg.max_attempts,
+            video=cfg.video,
+            dart_noise=cfg.dart_noise,
+            progress=cfg.progress,
         )
     except KeyboardInterrupt:
         return 130
@@ -399,7 +357,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     print(result.report())
     print(result.holds())
-    if args.push_to_hub:
-        push_dataset(result.summary.root, args.repo_id, private=args.private)
-        print(f"pushed to https://huggingface.co/datasets/{args.repo_id}")
+    if cfg.dataset.push_to_hub:
+        push_dataset(result.summary.root, cfg.dataset.repo_id, private=cfg.dataset.private)
+        print(f"pushed to https://huggingface.co/datasets/{cfg.dataset.repo_id}")
     return 0

@@ -1,23 +1,17 @@
-"""``lerobot-chopsticks convert SRC --root DIR --repo-id USER/NAME``: raw demonstrations recorded
-elsewhere (docs/DATA.md) to the same LeRobotDataset that ``collect`` produces.
+"""``lerobot-chopsticks convert --src=SRC --dataset.root=DIR --dataset.repo_id=USER/NAME``: raw
+demonstrations recorded elsewhere (docs/DATA.md) to the same LeRobotDataset that ``collect`` produces.
 
 Every file is read and validated before anything is written; any problem aborts with a report
-naming file, row and field, unless ``--skip-invalid`` converts the valid rest.
+naming file, row and field, unless ``--skip_invalid=true`` converts the valid rest.
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
-from lerobot_chopsticks.data.options import (
-    add_output_arguments,
-    interrupted_message,
-    output_error,
-    write_mode,
-)
+from lerobot_chopsticks.data.options import OutputDatasetConfig, interrupted_message, output_error
 from lerobot_chopsticks.data.trajectory import (
     DEFAULT_QUAT_TOLERANCE,
     DEFAULT_TIMESTAMP_TOLERANCE_S,
@@ -26,26 +20,21 @@ from lerobot_chopsticks.data.trajectory import (
 )
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("src", type=Path, help="a raw trajectory file, or a directory searched recursively")
-    parser.add_argument(
-        "--task",
-        metavar="OBJECT",
-        help="the object of every trajectory (cube, ball20, ball14); required if files have no object column",
-    )
-    parser.add_argument(
-        "--skip-invalid", action="store_true", help="report invalid trajectories and convert the rest"
-    )
-    parser.add_argument(
-        "--quat-tolerance", type=float, default=DEFAULT_QUAT_TOLERANCE, help="| |q| - 1 | renormalised"
-    )
-    parser.add_argument(
-        "--timestamp-tolerance",
-        type=float,
-        default=DEFAULT_TIMESTAMP_TOLERANCE_S,
-        help="max distance (s) of a timestamp from the fps grid",
-    )
-    add_output_arguments(parser)
+@dataclass
+class ConvertConfig:
+    """Raw demonstrations (.npz, .csv, .parquet; docs/DATA.md) to a LeRobotDataset."""
+
+    # a raw trajectory file, or a directory searched recursively
+    src: Path
+    dataset: OutputDatasetConfig
+    # the object of every trajectory (cube, ball20, ball14); required if files have no object column
+    task: str | None = None
+    # report invalid trajectories and convert the rest
+    skip_invalid: bool = False
+    # | |q| - 1 | renormalised
+    quat_tolerance: float = DEFAULT_QUAT_TOLERANCE
+    # max distance (s) of a timestamp from the fps grid
+    timestamp_tolerance: float = DEFAULT_TIMESTAMP_TOLERANCE_S
 
 
 def load_trajectories(
@@ -83,30 +72,30 @@ def load_trajectories(
     return [t for t in valid if t.info.source not in bad_sources], errors + rejected
 
 
-def run(args: argparse.Namespace) -> int:
+def run(cfg: ConvertConfig) -> int:
     from lerobot_chopsticks.data.hub import push_dataset
     from lerobot_chopsticks.data.raw import find_raw_files
     from lerobot_chopsticks.data.writer import read_episode_infos, write_dataset
 
     try:
-        files = find_raw_files(args.src)
+        files = find_raw_files(cfg.src)
     except FileNotFoundError as err:
         print(str(err), file=sys.stderr)
         return 2
     if not files:
-        print(f"{args.src}: no .npz, .csv or .parquet file found", file=sys.stderr)
+        print(f"{cfg.src}: no .npz, .csv or .parquet file found", file=sys.stderr)
         return 2
-    mode = write_mode(args)
-    existing = [i.trajectory_id for i in read_episode_infos(args.root)] if mode == "append" else []
-    src_root = args.src if args.src.is_dir() else None
+    out = cfg.dataset
+    existing = [i.trajectory_id for i in read_episode_infos(out.root)] if out.mode == "append" else []
+    src_root = cfg.src if cfg.src.is_dir() else None
     valid, errors = load_trajectories(
-        files, src_root, args.task, existing, args.quat_tolerance, args.timestamp_tolerance
+        files, src_root, cfg.task, existing, cfg.quat_tolerance, cfg.timestamp_tolerance
     )
     for err in errors:
         print(f"invalid: {err}", file=sys.stderr)
-    if errors and not args.skip_invalid:
+    if errors and not cfg.skip_invalid:
         print(
-            f"{len(errors)} of {len(files)} file(s) invalid; nothing written (--skip-invalid converts the rest)",
+            f"{len(errors)} of {len(files)} file(s) invalid; nothing written (--skip_invalid=true converts the rest)",
             file=sys.stderr,
         )
         return 1
@@ -115,22 +104,22 @@ def run(args: argparse.Namespace) -> int:
         return 1
     object_name = valid[0].info.object
     try:
-        summary = write_dataset(valid, args.root, args.repo_id, object_name, mode)
+        summary = write_dataset(valid, out.root, out.repo_id, object_name, out.mode)
     except ValueError as err:
         print(str(err), file=sys.stderr)
         return 1
     except OSError as err:
-        print(output_error(args.root, err), file=sys.stderr)
+        print(output_error(out.root, err), file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print(interrupted_message(args.root), file=sys.stderr)
+        print(interrupted_message(out.root), file=sys.stderr)
         return 130
     print(
         f"converted {summary.episodes_written} trajectories ({summary.frames_written} frames), skipped "
         f"{len(errors)} invalid; {summary.root} now holds {summary.total_episodes} episodes "
         f"({summary.total_frames} frames) of '{object_name}'"
     )
-    if args.push_to_hub:
-        push_dataset(summary.root, args.repo_id, private=args.private)
-        print(f"pushed to https://huggingface.co/datasets/{args.repo_id}")
+    if out.push_to_hub:
+        push_dataset(summary.root, out.repo_id, private=out.private)
+        print(f"pushed to https://huggingface.co/datasets/{out.repo_id}")
     return 0

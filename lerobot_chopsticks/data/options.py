@@ -1,30 +1,35 @@
-"""Command-line options shared by ``collect`` and ``convert`` (cheap to import: argparse only)."""
+"""The output dataset of ``collect`` and ``convert``: ``--dataset.repo_id``, ``--dataset.root``
+as in ``lerobot-record`` (cheap to import: no LeRobot)."""
 
 from __future__ import annotations
 
-import argparse
+from dataclasses import dataclass
 from pathlib import Path
 
 
-def add_output_arguments(parser: argparse.ArgumentParser) -> None:
-    out = parser.add_argument_group("output dataset")
-    out.add_argument("--root", type=Path, required=True, help="directory of the LeRobotDataset")
-    out.add_argument("--repo-id", required=True, help="USER/NAME on the Hugging Face Hub")
-    existing = out.add_mutually_exclusive_group()
-    existing.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --root")
-    existing.add_argument(
-        "--append", action="store_true", help="add episodes to the existing dataset at --root"
-    )
-    out.add_argument(
-        "--push-to-hub",
-        action="store_true",
-        help="push the result with LeRobot's push_to_hub and a dataset card",
-    )
-    out.add_argument("--private", action="store_true", help="with --push-to-hub: create a private repository")
+@dataclass
+class OutputDatasetConfig:
+    # USER/NAME on the Hugging Face Hub (required)
+    repo_id: str
+    # directory of the LeRobotDataset (required)
+    root: Path
+    # replace an existing dataset at root
+    overwrite: bool = False
+    # add episodes to the existing dataset at root
+    append: bool = False
+    # push the result with LeRobot's push_to_hub and a dataset card
+    push_to_hub: bool = False
+    # with push_to_hub: create a private repository
+    private: bool = False
 
+    def __post_init__(self):
+        if self.overwrite and self.append:
+            raise ValueError("dataset.overwrite and dataset.append exclude each other")
 
-def write_mode(args: argparse.Namespace) -> str:
-    return "overwrite" if args.overwrite else "append" if args.append else "create"
+    @property
+    def mode(self) -> str:
+        """``write_dataset``'s mode."""
+        return "overwrite" if self.overwrite else "append" if self.append else "create"
 
 
 def interrupted_message(root: Path) -> str:

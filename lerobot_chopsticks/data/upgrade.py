@@ -1,4 +1,4 @@
-"""``lerobot-chopsticks upgrade ROOT``: add ``observation.environment_state`` to a dataset that
+"""``lerobot-chopsticks upgrade --root=ROOT``: add ``observation.environment_state`` to a dataset that
 lacks it, in place: one written before the key existed, or recorded with ``lerobot-record``
 (which folds every float of the robot into ``observation.state``).
 
@@ -10,9 +10,9 @@ what LeRobot computes for the new column. Built beside ``root`` and swapped in a
 
 from __future__ import annotations
 
-import argparse
 import shutil
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +20,12 @@ import numpy as np
 STATS_PREFIX = "stats/"
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("root", type=Path, help="the LeRobotDataset directory to upgrade in place")
+@dataclass
+class UpgradeConfig:
+    """Add observation.environment_state to a LeRobotDataset, in place."""
+
+    # the LeRobotDataset directory to upgrade in place
+    root: Path
 
 
 def _object_slice(stats: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -96,18 +100,18 @@ def add_environment_state(root: Path) -> bool:
     return True
 
 
-def run(args: argparse.Namespace) -> int:
+def run(cfg: UpgradeConfig) -> int:
     from lerobot.utils.constants import OBS_ENV_STATE
 
     from lerobot_chopsticks.data.writer import is_dataset
 
-    if not is_dataset(args.root):
-        print(f"{args.root}: no LeRobotDataset (meta/info.json missing)", file=sys.stderr)
+    if not is_dataset(cfg.root):
+        print(f"{cfg.root}: no LeRobotDataset (meta/info.json missing)", file=sys.stderr)
         return 2
     try:
-        added = add_environment_state(args.root)
+        added = add_environment_state(cfg.root)
     except ValueError as err:
         print(str(err), file=sys.stderr)
         return 1
-    print(f"{args.root}: {'added' if added else 'already has'} {OBS_ENV_STATE}")
+    print(f"{cfg.root}: {'added' if added else 'already has'} {OBS_ENV_STATE}")
     return 0

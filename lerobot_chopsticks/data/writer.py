@@ -120,7 +120,7 @@ def check_appendable(
     if OBS_ENV_STATE not in meta.features and OBS_STATE in meta.features:
         raise ValueError(
             f"cannot append, the dataset has no {OBS_ENV_STATE} (written before it was added, or by "
-            f"lerobot-record); add it first with: lerobot-chopsticks upgrade {root}"
+            f"lerobot-record); add it first with: lerobot-chopsticks upgrade --root={root}"
         )
     if meta.fps != FPS or _comparable(meta.features) != expected:
         raise ValueError(
@@ -198,7 +198,7 @@ def _check_target(root: Path, mode: str) -> None:
     exists = root.exists() and any(root.iterdir())
     if exists and mode == "create":
         raise DatasetExistsError(
-            f"{root} already exists; pass --overwrite to replace it or --append to add to it"
+            f"{root} already exists; pass --dataset.overwrite=true to replace it or --dataset.append=true to add to it"
         )
     if mode == "append" and not is_dataset(root):
         raise FileNotFoundError(f"{root}: no LeRobotDataset to append to")

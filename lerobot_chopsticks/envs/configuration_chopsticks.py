@@ -23,22 +23,35 @@ class ChopsticksEnvConfig(EnvConfig):
     """Pick up ``task`` (cube, ball20, ball14) with the chopsticks; see ``lerobot_chopsticks.sim.env``.
 
     ``placement="grid"`` puts the object at the centre of cell ``seed mod 25`` of the plate's
-    5 x 5 grid (the paper's protocol: 25 consecutive seeds visit every cell once).
+    5 x 5 grid (the paper's protocol: 25 consecutive seeds visit every cell once). The defaults
+    are lerobot_chopsticks.env_settings', but for the placement: the evaluation's grid.
     """
 
-    # Defaults from lerobot_chopsticks.env_settings, but for the placement: the evaluation's grid.
+    # the object: cube, ball20 or ball14
     task: str | None = DEFAULTS.task
+    # control rate (Hz)
     fps: int = FPS
+    # grid: the object at cell seed mod 25 of the plate; random: anywhere on the plate
     placement: str = "grid"
+    # scale of the believed kinematic model's error (0: exact)
     model_error: float = DEFAULTS.model_error
+    # which simulated robot
     model_error_seed: int = DEFAULTS.model_error_seed
+    # std of the joint-target noise (rad)
     actuation_noise: float = DEFAULTS.actuation_noise
+    # steps before a timeout (100 Hz)
     episode_length: int = DEFAULTS.episode_length
-    obs_type: str = DEFAULTS.obs_type  # or "pixels_state" (adds the camera image)
+    # state, or pixels_state (adds the camera image)
+    obs_type: str = DEFAULTS.obs_type
+    # gymnasium render mode
     render_mode: str = "rgb_array"
+    # the rendered camera
     camera: str = DEFAULTS.camera
+    # rendered image width (px)
     observation_width: int = DEFAULTS.width
+    # rendered image height (px)
     observation_height: int = DEFAULTS.height
+    # the env's observation and action features (LeRobot's EnvConfig)
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,)),
@@ -46,6 +59,7 @@ class ChopsticksEnvConfig(EnvConfig):
             "environment_state": PolicyFeature(type=FeatureType.ENV, shape=(len(OBJECT_NAMES),)),
         }
     )
+    # env keys -> dataset keys (LeRobot's EnvConfig)
     features_map: dict[str, str] = field(
         default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE, "environment_state": OBS_ENV_STATE}
     )

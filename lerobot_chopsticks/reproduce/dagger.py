@@ -1,5 +1,5 @@
-"""``lerobot-chopsticks dagger --task cube --out DIR --rounds N --episodes-per-round M``: DAgger
-(Ross et al. 2011) with the scripted expert as the interactive teacher.
+"""``lerobot-chopsticks dagger --task=cube --output_dir=DIR --rounds=N --episodes_per_round=M``:
+DAgger (Ross et al. 2011) with the scripted expert as the interactive teacher.
 
 Round 0 trains the agent (``--config``, default BC+ObjC) on the demonstrations. Round r >= 1
 rolls out the agent of round r-1 through LeRobot's ``eval_policy`` (lerobot-eval's processors)
@@ -11,20 +11,20 @@ new agent is trained from scratch on it with ``lerobot-train``.
 
 Stages, resumable as ``reproduce``'s (records in ``DIR/stages``; a finished one is skipped):
 
-- ``demos``      ``DIR/data/round_0``: collected (``--demos N``) or copied (``--demos PATH``)
+- ``demos``      ``DIR/data/round_0``: collected (``--demos=N``) or copied (``--demos=PATH``)
 - ``train:r``    ``DIR/train/round_r``, trained on ``DIR/data/round_r``
 - ``rollout:r``  ``DIR/data/round_r`` = ``DIR/data/round_{r-1}`` + the relabelled rollouts of agent r-1
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import multiprocessing
 import os
 import shutil
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,41 +33,34 @@ from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, SCALES
 
 DAGGER_START_SEED = 300_000
 ROUND_SEEDS = 10_000  # seeds per round: at most this many episodes per round
-SETTINGS = "dagger.json"  # the run's settings in DIR; a rerun must match them (but --rounds)
+SETTINGS = "dagger.json"  # the run's settings in DIR; a rerun must match them (but rounds)
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    full = SCALES["full"]
-    parser.add_argument("--task", required=True, metavar="OBJECT", help="cube, ball20 or ball14")
-    parser.add_argument("--out", type=Path, required=True, help="output directory (resumable)")
-    parser.add_argument("--rounds", type=int, required=True, help="DAgger rounds after round 0 (>= 1)")
-    parser.add_argument(
-        "--episodes-per-round", type=int, required=True, help="agent rollouts labelled per round"
-    )
-    parser.add_argument(
-        "--config", type=Path, default=CONFIGS_DIR / "bc_objc.json", help="the agent's lerobot-train config"
-    )
-    parser.add_argument(
-        "--steps",
-        type=int,
-        default=full.bc_steps,
-        help=f"lerobot-train steps per round (default {full.bc_steps})",
-    )
-    parser.add_argument(
-        "--demos",
-        default=str(full.demos),
-        metavar="PATH_OR_COUNT",
-        help=f"demonstrations to collect (seeds 0..; default {full.demos}) or an existing dataset root",
-    )
-    parser.add_argument(
-        "--episode-length",
-        type=int,
-        default=full.episode_length,
-        help=f"rollout time limit in steps at 100 Hz (default {full.episode_length})",
-    )
-    parser.add_argument(
-        "--workers", type=int, default=min(2, os.cpu_count() or 1), help="collection processes"
-    )
+FULL = SCALES["full"]
+
+
+@dataclass
+class DaggerConfig:
+    """DAgger with the scripted expert as the teacher; resumable."""
+
+    # cube, ball20 or ball14
+    task: str
+    # output directory (resumable)
+    output_dir: Path
+    # DAgger rounds after round 0 (>= 1)
+    rounds: int
+    # agent rollouts labelled per round
+    episodes_per_round: int
+    # the agent's lerobot-train config
+    config: Path = CONFIGS_DIR / "bc_objc.json"
+    # lerobot-train steps per round
+    steps: int = FULL.bc_steps
+    # demonstrations to collect (seeds 0..) or an existing dataset root
+    demos: str = str(FULL.demos)
+    # rollout time limit in steps at 100 Hz
+    episode_length: int = FULL.episode_length
+    # collection processes
+    workers: int = min(2, os.cpu_count() or 1)
 
 
 def data_dir(out: Path, round_index: int) -> Path:
@@ -120,36 +113,37 @@ def relabelled(info: dict, task: str, round_index: int, model_error_seed: int) -
 
 
 # --------------------------------------------------------------------------------------- stages
-def demos(out: Path, args: argparse.Namespace) -> dict:
-    from lerobot_chopsticks.cli import main as cli_main
+def demos(out: Path, cfg: DaggerConfig) -> dict:
+    from lerobot_chopsticks.data.collect import CollectEnvConfig, collect_dataset
 
     target = data_dir(out, 0)
-    if args.demos.isdigit():
-        argv = ["collect", "--task", args.task, "--episodes", args.demos, "--workers", str(args.workers)]
-        if cli_main([*argv, "--root", str(target), "--repo-id", repo_id(args.task)]) != 0:
-            raise RuntimeError(f"collecting demonstrations of {args.task} failed")
+    if cfg.demos.isdigit():
+        env_cfg = CollectEnvConfig(task=cfg.task)
+        result = collect_dataset(env_cfg, int(cfg.demos), target, repo_id(cfg.task), cfg.workers)
+        print(result.report())
+        print(result.holds())
     else:
-        shutil.copytree(args.demos, target)
+        shutil.copytree(cfg.demos, target)
     return {"labels": _labels(target)}
 
 
-def train(out: Path, args: argparse.Namespace, round_index: int, pool: ProcessPoolExecutor) -> dict:
+def train(out: Path, cfg: DaggerConfig, round_index: int, pool: ProcessPoolExecutor) -> dict:
     """A new agent, from scratch, on the aggregate of round ``round_index``."""
     from lerobot_chopsticks.reproduce.pipeline import lerobot_train_args, run_lerobot_train
 
     train_args = lerobot_train_args(
-        args.config.resolve(),
+        cfg.config.resolve(),
         data_dir(out, round_index),
-        repo_id(args.task),
+        repo_id(cfg.task),
         out / "train" / f"round_{round_index}",
-        f"dagger_{args.task}_round{round_index}",
-        args.steps,
+        f"dagger_{cfg.task}_round{round_index}",
+        cfg.steps,
     )
     log = out / "logs" / f"train_round_{round_index}.log"
     return pool.submit(run_lerobot_train, train_args, log, checkpoint(out, round_index)).result()
 
 
-def rollout(out: Path, args: argparse.Namespace, round_index: int) -> dict:
+def rollout(out: Path, cfg: DaggerConfig, round_index: int) -> dict:
     """Roll out the agent of the previous round, label its states, append them to a copy of the
     previous aggregate."""
     from lerobot_chopsticks.data.trajectory import validate_trajectory
@@ -158,19 +152,19 @@ def rollout(out: Path, args: argparse.Namespace, round_index: int) -> dict:
     from lerobot_chopsticks.layout import FPS
     from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS, run_eval_policy
 
-    env_cfg = ChopsticksEnvConfig(task=args.task, placement="random", episode_length=args.episode_length)
+    env_cfg = ChopsticksEnvConfig(task=cfg.task, placement="random", episode_length=cfg.episode_length)
     info = run_eval_policy(
         env_cfg,
         checkpoint(out, round_index - 1),
-        args.episodes_per_round,
+        cfg.episodes_per_round,
         round_seed(round_index, 0),
         GRID_TRIALS,
     )
-    trajectories = relabelled(info, args.task, round_index, env_cfg.model_error_seed)
+    trajectories = relabelled(info, cfg.task, round_index, env_cfg.model_error_seed)
     target = data_dir(out, round_index)
     shutil.copytree(data_dir(out, round_index - 1), target)
     summary = write_dataset(
-        [validate_trajectory(t, FPS) for t in trajectories], target, repo_id(args.task), args.task, "append"
+        [validate_trajectory(t, FPS) for t in trajectories], target, repo_id(cfg.task), cfg.task, "append"
     )
     successes = sum(t.info.success for t in trajectories)
     return {
@@ -187,76 +181,74 @@ def _labels(root: Path) -> int:
 
 
 # --------------------------------------------------------------------------------------- driver
-def _check_arguments(args: argparse.Namespace) -> str | None:
+def _check_arguments(cfg: DaggerConfig) -> str | None:
     """What is wrong with the arguments, or None."""
     from lerobot_chopsticks.data.writer import check_appendable, is_dataset, task_string
 
     try:
-        task_string(args.task)
+        task_string(cfg.task)
     except ValueError as err:
         return str(err)
-    if args.rounds < 1 or args.steps < 1:
-        return "--rounds and --steps must be at least 1"
-    if not 1 <= args.episodes_per_round <= ROUND_SEEDS:
-        return f"--episodes-per-round must be between 1 and {ROUND_SEEDS} (the seeds of one round)"
-    if args.episode_length < 2:
-        return "--episode-length must be at least 2"
-    if not args.config.is_file():
-        return f"--config {args.config}: no such file"
-    if args.demos.isdigit():
-        return None if int(args.demos) >= 1 else "--demos must be a count of at least 1 or a dataset"
-    if not is_dataset(Path(args.demos)):
-        return f"--demos {args.demos}: neither a count nor a LeRobotDataset (no meta/info.json)"
+    if cfg.rounds < 1 or cfg.steps < 1:
+        return "rounds and steps must be at least 1"
+    if not 1 <= cfg.episodes_per_round <= ROUND_SEEDS:
+        return f"episodes_per_round must be between 1 and {ROUND_SEEDS} (the seeds of one round)"
+    if cfg.episode_length < 2:
+        return "episode_length must be at least 2"
+    if not cfg.config.is_file():
+        return f"config={cfg.config}: no such file"
+    if cfg.demos.isdigit():
+        return None if int(cfg.demos) >= 1 else "demos must be a count of at least 1 or a dataset"
+    if not is_dataset(Path(cfg.demos)):
+        return f"demos={cfg.demos}: neither a count nor a LeRobotDataset (no meta/info.json)"
     from lerobot.datasets import LeRobotDatasetMetadata
 
     try:
-        meta = LeRobotDatasetMetadata(repo_id(args.task), root=args.demos)
-        check_appendable(meta, None, args.task, Path(args.demos))
+        meta = LeRobotDatasetMetadata(repo_id(cfg.task), root=cfg.demos)
+        check_appendable(meta, None, cfg.task, Path(cfg.demos))
     except ValueError as err:
-        return f"--demos {args.demos}: {err}"
+        return f"demos={cfg.demos}: {err}"
     return None
 
 
-def _check_settings(out: Path, args: argparse.Namespace) -> str | None:
-    """Record the settings of a new run; for a resumed one, say how they differ (but --rounds)."""
+def _check_settings(out: Path, cfg: DaggerConfig) -> str | None:
+    """Record the settings of a new run; for a resumed one, say how they differ (but rounds)."""
     keys = ("task", "episodes_per_round", "config", "steps", "demos", "episode_length")
-    settings = {key: str(getattr(args, key)) for key in keys}
+    settings = {key: str(getattr(cfg, key)) for key in keys}
     path = out / SETTINGS
     if not path.is_file():
         out.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(settings, indent=2))
         return None
     before = json.loads(path.read_text())
-    changed = [
-        f"--{k.replace('_', '-')} {before.get(k)} -> {v}" for k, v in settings.items() if before.get(k) != v
-    ]
+    changed = [f"{k} {before.get(k)} -> {v}" for k, v in settings.items() if before.get(k) != v]
     if changed:
-        return f"{out} is a DAgger run with other settings ({'; '.join(changed)}); use another --out"
+        return f"{out} is a DAgger run with other settings ({'; '.join(changed)}); use another output_dir"
     return None
 
 
-def run(args: argparse.Namespace) -> int:
+def run(cfg: DaggerConfig) -> int:
     from lerobot_chopsticks.reproduce.pipeline import Stages, _init_worker
 
-    error = _check_arguments(args) or _check_settings(args.out, args)
+    error = _check_arguments(cfg) or _check_settings(cfg.output_dir, cfg)
     if error is not None:
         print(error, file=sys.stderr)
         return 2
-    out: Path = args.out
+    out = cfg.output_dir
     stages = Stages(out)
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(1, mp_context=context, initializer=_init_worker) as pool:
-        stages.run("demos", lambda: demos(out, args), [data_dir(out, 0)])
-        stages.run("train:0", lambda: train(out, args, 0, pool), [out / "train" / "round_0"])
+        stages.run("demos", lambda: demos(out, cfg), [data_dir(out, 0)])
+        stages.run("train:0", lambda: train(out, cfg, 0, pool), [out / "train" / "round_0"])
         print(f"round 0: {_labels(data_dir(out, 0))} labels (demonstrations)", flush=True)
-        for r in range(1, args.rounds + 1):
-            stages.run(f"rollout:{r}", lambda r=r: rollout(out, args, r), [data_dir(out, r)])
-            stages.run(f"train:{r}", lambda r=r: train(out, args, r, pool), [out / "train" / f"round_{r}"])
+        for r in range(1, cfg.rounds + 1):
+            stages.run(f"rollout:{r}", lambda r=r: rollout(out, cfg, r), [data_dir(out, r)])
+            stages.run(f"train:{r}", lambda r=r: train(out, cfg, r, pool), [out / "train" / f"round_{r}"])
             done = json.loads(stages.record(f"rollout:{r}").read_text())
             print(
                 f"round {r}: {done['labels']} labels (+{done['new_labels']}), rollout success of agent "
                 f"{r - 1}: {done['successes']}/{done['episodes']} ({done['success_rate']:.0f} %)",
                 flush=True,
             )
-    print(f"agent of round {args.rounds}: {checkpoint(out, args.rounds)}")
+    print(f"agent of round {cfg.rounds}: {checkpoint(out, cfg.rounds)}")
     return 0

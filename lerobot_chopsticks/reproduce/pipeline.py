@@ -1,4 +1,4 @@
-"""``lerobot-chopsticks reproduce --out DIR``: the paper's Table I, Fig. 4 and Fig. 5 in simulation.
+"""``lerobot-chopsticks reproduce --output_dir=DIR``: the paper's Table I, Fig. 4 and Fig. 5 in simulation.
 
 Stages, each resumable (a finished stage leaves ``DIR/stages/<name>.json`` and is skipped when
 the command runs again; an unfinished one is redone from scratch):
@@ -13,7 +13,6 @@ the command runs again; an unfinished one is redone from scratch):
 
 from __future__ import annotations
 
-import argparse
 import json
 import multiprocessing
 import os
@@ -69,15 +68,24 @@ SCALES = {
 }
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("outputs/reproduce"), help="output directory")
-    size = parser.add_mutually_exclusive_group()
-    size.add_argument("--quick", action="store_const", const="quick", dest="scale", help="minutes-long run")
-    size.add_argument("--scale", choices=sorted(SCALES), help="run size (default: full, the paper's)")
-    parser.set_defaults(scale="full")
-    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes")
-    parser.add_argument("--configs", type=Path, default=CONFIGS_DIR, help="folder of the agents' configs")
-    parser.add_argument("--skip-noise-gym", action="store_true", help="leave out stage 5")
+@dataclass
+class ReproduceConfig:
+    """The paper's Table I, Fig. 4 and Fig. 5 in simulation; resumable."""
+
+    # where the datasets, agents, evaluations and the report go
+    output_dir: Path = Path("outputs/reproduce")
+    # run size: full (the paper's), quick (minutes) or tiny (the tests')
+    scale: str = "full"
+    # parallel processes
+    workers: int = min(2, os.cpu_count() or 1)
+    # folder of the agents' lerobot-train configs
+    configs: Path = CONFIGS_DIR
+    # leave out stage 5 (noise injection on the paper's MuJoCo tasks)
+    skip_noise_gym: bool = False
+
+    def __post_init__(self):
+        if self.scale not in SCALES:
+            raise ValueError(f"scale must be one of {', '.join(SCALES)}; got {self.scale!r}")
 
 
 class Stages:
@@ -125,10 +133,9 @@ def pretrained_path(out: Path, agent: str, obj: str) -> Path:
 # --------------------------------------------------------------------------------------- stages
 def collect(out: Path, obj: str, scale: Scale, workers: int) -> dict:
     """Expert demonstrations of ``obj`` (what ``lerobot-chopsticks collect`` does, with its defaults)."""
-    from lerobot_chopsticks.data.collect import collect_dataset
-    from lerobot_chopsticks.envs import ChopsticksEnvConfig
+    from lerobot_chopsticks.data.collect import CollectEnvConfig, collect_dataset
 
-    env_cfg = ChopsticksEnvConfig(task=obj, placement="random")
+    env_cfg = CollectEnvConfig(task=obj)
     result = collect_dataset(env_cfg, scale.demos, dataset_dir(out, obj), f"local/chopsticks_{obj}", workers)
     print(result.report())
     print(result.holds())
@@ -307,28 +314,26 @@ def _run_jobs(
             bar.update(1)
 
 
-def run(args: argparse.Namespace) -> int:
-    scale = SCALES[args.scale]
-    out: Path = args.out
+def run(cfg: ReproduceConfig) -> int:
+    scale = SCALES[cfg.scale]
+    out = cfg.output_dir
     out.mkdir(parents=True, exist_ok=True)
-    (out / "scale.json").write_text(json.dumps({"scale": args.scale, **asdict(scale)}, indent=2))
+    (out / "scale.json").write_text(json.dumps({"scale": cfg.scale, **asdict(scale)}, indent=2))
     stages = Stages(out)
     start = time.perf_counter()
 
     for obj in OBJECTS:
         stages.run(
-            f"collect:{obj}", lambda obj=obj: collect(out, obj, scale, args.workers), [dataset_dir(out, obj)]
+            f"collect:{obj}", lambda obj=obj: collect(out, obj, scale, cfg.workers), [dataset_dir(out, obj)]
         )
 
-    train_jobs = [
-        (f"train:{a}:{o}", train, (out, a, o, scale, args.configs)) for a in AGENTS for o in OBJECTS
-    ]
+    train_jobs = [(f"train:{a}:{o}", train, (out, a, o, scale, cfg.configs)) for a in AGENTS for o in OBJECTS]
     eval_jobs = [(f"eval:{row}:{o}", evaluate, (out, row, o, scale)) for row, _ in ROWS for o in OBJECTS]
     for name, *_ in train_jobs:
         if not stages.done(name):  # an interrupted training restarts from scratch
             shutil.rmtree(policy_dir(out, *name.split(":")[1:]), ignore_errors=True)
     context = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(args.workers, mp_context=context, initializer=_init_worker)
+    pool = ProcessPoolExecutor(cfg.workers, mp_context=context, initializer=_init_worker)
     try:
         _run_jobs(pool, stages, train_jobs, "train")
         _run_jobs(pool, stages, eval_jobs, "evaluate")
@@ -336,11 +341,11 @@ def run(args: argparse.Namespace) -> int:
         pool.shutdown(cancel_futures=True)  # after a failure, start no queued job
 
     stages.run("report", lambda: {"table": report(out)})
-    if not args.skip_noise_gym:
+    if not cfg.skip_noise_gym:
         stages.run("noise_gym", lambda: noise_gym(out, scale), [out / "noise_gym"])
 
     print(
-        f"\nTable I (success %, simulation / paper), {args.scale} scale, {time.perf_counter() - start:.0f} s:\n"
+        f"\nTable I (success %, simulation / paper), {cfg.scale} scale, {time.perf_counter() - start:.0f} s:\n"
     )
     print((out / "table_1.md").read_text())
     print(f"Outputs in {out}: table_1.md/json, heatmaps.png, covariate_shift.png/json, noise_gym/")
