@@ -49,8 +49,14 @@ def train_and_evaluate(run: Path, agent: str, obj: str, seed: int) -> dict:
     if not checkpoint.is_dir():
         run_lerobot_train(args, out / "train.log", checkpoint)
     result = evaluate_policy(obj, checkpoint, GRID_TRIALS, scale.episode_length)
-    record = {"agent": agent, "object": obj, "seed": seed, "successes": result.successes,
-              "seeds": result.seeds, "command": "lerobot-train " + " ".join(args)}
+    record = {
+        "agent": agent,
+        "object": obj,
+        "seed": seed,
+        "successes": result.successes,
+        "seeds": result.seeds,
+        "command": "lerobot-train " + " ".join(args),
+    }
     (out / "eval.json").write_text(json.dumps(record, indent=1))
     return record
 
@@ -72,11 +78,18 @@ def summarise(run: Path, agents: list[str], seeds: list[int]) -> dict:
                 if path.is_file():
                     counts[seed] = sum(json.loads(path.read_text())["successes"])
             rates = 100 * np.array(list(counts.values())) / GRID_TRIALS
-            per_object[obj] = {"of_25": counts, "mean": round(float(rates.mean()), 1),
-                               "sd": round(float(rates.std(ddof=1)), 1) if len(rates) > 1 else None}
-        complete = [s for s in per_object[OBJECTS[0]]["of_25"] if all(s in per_object[o]["of_25"] for o in OBJECTS)]
-        pooled = {s: round(100 * sum(per_object[o]["of_25"][s] for o in OBJECTS) / (GRID_TRIALS * len(OBJECTS)), 1)
-                  for s in complete}
+            per_object[obj] = {
+                "of_25": counts,
+                "mean": round(float(rates.mean()), 1),
+                "sd": round(float(rates.std(ddof=1)), 1) if len(rates) > 1 else None,
+            }
+        complete = [
+            s for s in per_object[OBJECTS[0]]["of_25"] if all(s in per_object[o]["of_25"] for o in OBJECTS)
+        ]
+        pooled = {
+            s: round(100 * sum(per_object[o]["of_25"][s] for o in OBJECTS) / (GRID_TRIALS * len(OBJECTS)), 1)
+            for s in complete
+        }
         summary[agent] = {"objects": per_object, "pooled_by_seed": pooled}
     if "bc_objc" in summary and "bc_objc_noise" in summary:
         a, b = (list(summary[r]["pooled_by_seed"].values()) for r in ("bc_objc_noise", "bc_objc"))
@@ -95,15 +108,23 @@ def main() -> None:
     p.add_argument("--seeds", nargs="+", type=int, default=[1001, 1002, 1003])
     p.add_argument("--workers", type=int, default=2)
     a = p.parse_args()
-    jobs = [(agent, obj, seed) for seed in a.seeds for agent in a.agents for obj in OBJECTS
-            if not (agent_dir(a.run, agent, obj, seed) / "eval.json").is_file()]
+    jobs = [
+        (agent, obj, seed)
+        for seed in a.seeds
+        for agent in a.agents
+        for obj in OBJECTS
+        if not (agent_dir(a.run, agent, obj, seed) / "eval.json").is_file()
+    ]
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(a.workers, mp_context=context) as pool:
         futures = {pool.submit(train_and_evaluate, a.run, *job): job for job in jobs}
         for i, future in enumerate(as_completed(futures), 1):
             record = future.result()
-            print(f"[{i}/{len(jobs)}] {record['agent']} {record['object']} seed {record['seed']}: "
-                  f"{sum(record['successes'])}/{GRID_TRIALS}", flush=True)
+            print(
+                f"[{i}/{len(jobs)}] {record['agent']} {record['object']} seed {record['seed']}: "
+                f"{sum(record['successes'])}/{GRID_TRIALS}",
+                flush=True,
+            )
     summary = summarise(a.run, a.agents, a.seeds)
     (a.run / "seeds" / "summary.json").parent.mkdir(parents=True, exist_ok=True)
     (a.run / "seeds" / "summary.json").write_text(json.dumps(summary, indent=1))

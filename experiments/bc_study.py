@@ -112,9 +112,7 @@ def train(
     sigma_hat = {"std": std, "var": std.square(), "unit": torch.ones_like(std)}[noise_scale]
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     # --cosine: LeRobot's scheduler as a config's "scheduler" builds it (no warm-up, decay to 0).
-    schedule = (
-        CosineDecayWithWarmupSchedulerConfig(0, steps, lr, 0.0).build(opt, steps) if cosine else None
-    )
+    schedule = CosineDecayWithWarmupSchedulerConfig(0, steps, lr, 0.0).build(opt, steps) if cosine else None
     gen = torch.Generator().manual_seed(seed)
     probs = None if weights is None else torch.as_tensor(weights / weights.sum(), dtype=torch.float64)
     epoch_batches = iter(())
@@ -485,7 +483,9 @@ def main() -> None:
     p.add_argument("--opening-eta", type=float, default=None, help="BCSettings.opening_noise_eta")
     p.add_argument("--cosine", action="store_true", help="cosine-annealed learning rate to 0")
     p.add_argument("--grad-clip", type=float, help="clip the gradient norm (lerobot-train: 10)")
-    p.add_argument("--epoch-sampling", action="store_true", help="lerobot-train's order: a permutation per epoch")
+    p.add_argument(
+        "--epoch-sampling", action="store_true", help="lerobot-train's order: a permutation per epoch"
+    )
     p.add_argument("--noise-scale", choices=["std", "var", "unit"], default="std", help="sigma_hat")
     p.add_argument("--save", type=Path, default=None, help="save the (last) network's state_dict here")
     p.add_argument("--load", type=Path, default=None, help="takeover: a network saved with --save")

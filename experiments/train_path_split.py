@@ -53,9 +53,13 @@ def step_identity(root: Path) -> dict:
     update_policy = lerobot_train.update_policy
 
     def spy(tracker, policy, batch, optimizer, grad_clip_norm, *args, **kwargs):
-        captured.update(batch={k: v.clone() if torch.is_tensor(v) else v for k, v in batch.items()},
-                        before=copy.deepcopy(policy.state_dict()), rng=torch.get_rng_state(),
-                        clip=grad_clip_norm, policy=policy)
+        captured.update(
+            batch={k: v.clone() if torch.is_tensor(v) else v for k, v in batch.items()},
+            before=copy.deepcopy(policy.state_dict()),
+            rng=torch.get_rng_state(),
+            clip=grad_clip_norm,
+            policy=policy,
+        )
         out = update_policy(tracker, policy, batch, optimizer, grad_clip_norm, *args, **kwargs)
         captured["after"] = copy.deepcopy(policy.state_dict())
         return out
@@ -63,9 +67,16 @@ def step_identity(root: Path) -> dict:
     configs = Path(__file__).parent.parent / "lerobot_chopsticks" / "configs"
     argv = sys.argv
     with tempfile.TemporaryDirectory() as tmp:
-        sys.argv = ["lerobot-train", f"--config_path={configs / 'bc_objc_noise.json'}",
-                    "--dataset.repo_id=local/chopsticks_cube", f"--dataset.root={root}",
-                    f"--output_dir={tmp}/out", "--steps=1", "--num_workers=0", "--save_checkpoint=false"]
+        sys.argv = [
+            "lerobot-train",
+            f"--config_path={configs / 'bc_objc_noise.json'}",
+            "--dataset.repo_id=local/chopsticks_cube",
+            f"--dataset.root={root}",
+            f"--output_dir={tmp}/out",
+            "--steps=1",
+            "--num_workers=0",
+            "--save_checkpoint=false",
+        ]
         lerobot_train.update_policy = spy
         try:
             lerobot_train.main()
