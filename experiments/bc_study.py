@@ -3,6 +3,10 @@
     .venv/bin/python experiments/bc_study.py open-loop --data outputs/x/data/cube
     .venv/bin/python experiments/bc_study.py rollouts --data outputs/x/data/cube [--eta 0.1]
     .venv/bin/python experiments/bc_study.py dagger --data outputs/x/data/cube --rounds 4
+    .venv/bin/python experiments/bc_study.py shadow-labels --data outputs/x/data/cube --episodes 100
+
+``shadow-labels``: DAgger's labeller on the first ``--episodes`` demonstrations' own states,
+against their recorded actions.
 
 The trainer is a bare in-memory loop over the project's own BC network and loss
 (``policies/noise_bc``), the frame transform of ``frames.py`` and the env of ``sim/env.py``; it is
@@ -406,6 +410,34 @@ def noisy_demos(task: str, episodes: int, pos_std: float, open_std: float, rho: 
 
 
 # ----------------------------------------------------------------------------- open loop
+def shadow_label_gaps(demos: Demos, task: str, episodes: int) -> dict:
+    """DAgger's labeller (the mean-style expert in shadow, as in ``rollout``) on the demonstrations'
+    own states: how far its labels are from the recorded actions of the styled demonstrations."""
+    from scipy.spatial.transform import Rotation
+
+    from lerobot_chopsticks.sim.expert import ScriptedExpert
+
+    labels, actions = [], []
+    for ep in np.unique(demos.episode)[:episodes]:
+        expert = ScriptedExpert(task, seed=None)
+        rows = np.flatnonzero(demos.episode == ep)
+        labels += [expert.act(demos.states[r]) for r in rows]
+        actions.append(demos.actions[rows])
+    labels, actions = np.array(labels), np.concatenate(actions)
+    gaps = {
+        "position_mm": 1e3 * np.linalg.norm(labels[:, POS] - actions[:, POS], axis=1),
+        "orientation_deg": np.degrees(
+            (
+                Rotation.from_quat(labels[:, QUAT], scalar_first=True).inv()
+                * Rotation.from_quat(actions[:, QUAT], scalar_first=True)
+            ).magnitude()
+        ),
+        "opening_mrad": 1e3 * np.abs(labels[:, OPENING] - actions[:, OPENING]),
+    }
+    summary = {k: {"median": float(np.median(v)), "p90": float(np.quantile(v, 0.9))} for k, v in gaps.items()}
+    return {"episodes": episodes, "frames": len(labels), **summary}
+
+
 def phase_of_demos(demos: Demos, task: str) -> list[str]:
     """The mean-style expert's phase at each demonstration state (its counters run per episode)."""
     from lerobot_chopsticks.sim.expert import ScriptedExpert
@@ -462,7 +494,8 @@ def settings_from(args) -> BCSettings:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument(
-        "mode", choices=["open-loop", "rollouts", "dagger", "noisy-demos", "takeover", "privileged"]
+        "mode",
+        choices=["open-loop", "rollouts", "dagger", "noisy-demos", "takeover", "privileged", "shadow-labels"],
     )
     p.add_argument("--data", type=Path, required=True, help="a collected dataset root (one object)")
     p.add_argument("--task", default="cube")
@@ -549,6 +582,8 @@ def main() -> None:
         result["validation"] = summarise_bools(
             [privileged_rollout(env, net, args.frame, args.task, s) for s in seeds]
         )
+    elif args.mode == "shadow-labels":
+        result["shadow_label_gaps"] = shadow_label_gaps(demos, args.task, args.episodes)
     elif args.mode == "takeover":
         from lerobot_chopsticks.sim.env import ChopsticksEnv
 
