@@ -410,20 +410,26 @@ def noisy_demos(task: str, episodes: int, pos_std: float, open_std: float, rho: 
 
 
 # ----------------------------------------------------------------------------- open loop
+def shadow_labels(demos: Demos, task: str) -> np.ndarray:
+    """DAgger's labeller (the mean-style expert in shadow, as in ``rollout``) along each demonstration."""
+    from lerobot_chopsticks.sim.expert import ScriptedExpert
+
+    labels = np.empty_like(demos.actions)
+    for ep in np.unique(demos.episode):
+        expert = ScriptedExpert(task, seed=None)
+        for r in np.flatnonzero(demos.episode == ep):
+            labels[r] = expert.act(demos.states[r])
+    return labels
+
+
 def shadow_label_gaps(demos: Demos, task: str, episodes: int) -> dict:
     """DAgger's labeller (the mean-style expert in shadow, as in ``rollout``) on the demonstrations'
     own states: how far its labels are from the recorded actions of the styled demonstrations."""
     from scipy.spatial.transform import Rotation
 
-    from lerobot_chopsticks.sim.expert import ScriptedExpert
-
-    labels, actions = [], []
-    for ep in np.unique(demos.episode)[:episodes]:
-        expert = ScriptedExpert(task, seed=None)
-        rows = np.flatnonzero(demos.episode == ep)
-        labels += [expert.act(demos.states[r]) for r in rows]
-        actions.append(demos.actions[rows])
-    labels, actions = np.array(labels), np.concatenate(actions)
+    keep = np.isin(demos.episode, np.unique(demos.episode)[:episodes])
+    demos = Demos(demos.states[keep], demos.actions[keep], demos.episode[keep])
+    labels, actions = shadow_labels(demos, task), demos.actions
     gaps = {
         "position_mm": 1e3 * np.linalg.norm(labels[:, POS] - actions[:, POS], axis=1),
         "orientation_deg": np.degrees(
@@ -516,6 +522,9 @@ def main() -> None:
     p.add_argument("--opening-eta", type=float, default=None, help="BCSettings.opening_noise_eta")
     p.add_argument("--cosine", action="store_true", help="cosine-annealed learning rate to 0")
     p.add_argument("--grad-clip", type=float, help="clip the gradient norm (lerobot-train: 10)")
+    p.add_argument(
+        "--relabel-demos", action="store_true", help="dagger: train on the labeller's labels of the demos"
+    )
     p.add_argument(
         "--epoch-sampling", action="store_true", help="lerobot-train's order: a permutation per epoch"
     )
@@ -610,6 +619,8 @@ def main() -> None:
         from lerobot_chopsticks.sim.env import ChopsticksEnv
 
         states, labels = demos.states, demos.actions
+        if args.relabel_demos:  # the demonstrations' own actions replaced by the labeller's
+            labels = shadow_labels(demos, args.task)
         env = ChopsticksEnv(args.task, placement="random", **env_kw)
         rounds = []
         seed = DAGGER_START_SEED
