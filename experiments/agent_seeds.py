@@ -126,8 +126,9 @@ def main() -> None:
                 flush=True,
             )
     summary = summarise(a.run, a.agents, a.seeds)
-    (a.run / "seeds" / "summary.json").parent.mkdir(parents=True, exist_ok=True)
-    (a.run / "seeds" / "summary.json").write_text(json.dumps(summary, indent=1))
+    target = a.run / "seeds" / "summary.json"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(json.dumps(summary, indent=1))
     print(json.dumps(summary, indent=1))
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from bc_study import Demos, Learner, load_demos, open_loop_errors, phase_of_demos, report
+from bc_study import Demos, Learner, load_demos, open_loop_errors, report, shadow_expert
 
 
 def main() -> None:
@@ -49,7 +49,7 @@ def main() -> None:
                 out.append(post(policy.select_action(batch)).numpy()[0])
         return np.array(out, dtype=np.float64)
 
-    phases = phase_of_demos(demos, args.task)
+    phases = shadow_expert(demos, args.task)[1]
     eval_path = through_eval_path(demos.states)
     bare = Learner(policy.network, cfg.frame)(demos.states)
     result = {

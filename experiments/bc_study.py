@@ -410,16 +410,20 @@ def noisy_demos(task: str, episodes: int, pos_std: float, open_std: float, rho: 
 
 
 # ----------------------------------------------------------------------------- open loop
-def shadow_labels(demos: Demos, task: str) -> np.ndarray:
-    """DAgger's labeller (the mean-style expert in shadow, as in ``rollout``) along each demonstration."""
+def shadow_expert(demos: Demos, task: str) -> tuple[np.ndarray, list[str]]:
+    """DAgger's labeller (the mean-style expert in shadow, as in ``rollout``) along each
+    demonstration: its label and its phase at every state (its counters run per episode)."""
     from lerobot_chopsticks.sim.expert import ScriptedExpert
 
-    labels = np.empty_like(demos.actions)
-    for ep in np.unique(demos.episode):
-        expert = ScriptedExpert(task, seed=None)
-        for r in np.flatnonzero(demos.episode == ep):
-            labels[r] = expert.act(demos.states[r])
-    return labels
+    expert = ScriptedExpert(task, seed=None)
+    labels, phases, last = np.empty_like(demos.actions), [], None
+    for i, (state, episode) in enumerate(zip(demos.states, demos.episode, strict=True)):
+        if episode != last:
+            expert.reset(None)
+            last = episode
+        labels[i] = expert.act(state)
+        phases.append(expert.phase)
+    return labels, phases
 
 
 def shadow_label_gaps(demos: Demos, task: str, episodes: int) -> dict:
@@ -429,7 +433,7 @@ def shadow_label_gaps(demos: Demos, task: str, episodes: int) -> dict:
 
     keep = np.isin(demos.episode, np.unique(demos.episode)[:episodes])
     demos = Demos(demos.states[keep], demos.actions[keep], demos.episode[keep])
-    labels, actions = shadow_labels(demos, task), demos.actions
+    labels, actions = shadow_expert(demos, task)[0], demos.actions
     gaps = {
         "position_mm": 1e3 * np.linalg.norm(labels[:, POS] - actions[:, POS], axis=1),
         "orientation_deg": np.degrees(
@@ -442,21 +446,6 @@ def shadow_label_gaps(demos: Demos, task: str, episodes: int) -> dict:
     }
     summary = {k: {"median": float(np.median(v)), "p90": float(np.quantile(v, 0.9))} for k, v in gaps.items()}
     return {"episodes": episodes, "frames": len(labels), **summary}
-
-
-def phase_of_demos(demos: Demos, task: str) -> list[str]:
-    """The mean-style expert's phase at each demonstration state (its counters run per episode)."""
-    from lerobot_chopsticks.sim.expert import ScriptedExpert
-
-    expert = ScriptedExpert(task, seed=None)
-    phases, last = [], None
-    for s, e in zip(demos.states, demos.episode, strict=True):
-        if e != last:
-            expert.reset(None)
-            last = e
-        expert.act(s)
-        phases.append(expert.phase)
-    return phases
 
 
 def open_loop_errors(policy, states, actions, phases) -> dict:
@@ -566,15 +555,15 @@ def main() -> None:
     if args.mode == "open-loop":
         held = demos.episode >= int(0.9 * n_eps)
         net = fit(demos.states[~held], demos.actions[~held])
-        phases = phase_of_demos(
+        phases = shadow_expert(
             Demos(demos.states[held], demos.actions[held], demos.episode[held]), args.task
-        )
+        )[1]
         result["held_out"] = open_loop_errors(
             Learner(net, args.frame), demos.states[held], demos.actions[held], phases
         )
-        phases_train = phase_of_demos(
+        phases_train = shadow_expert(
             Demos(demos.states[~held], demos.actions[~held], demos.episode[~held]), args.task
-        )
+        )[1]
         result["train"] = open_loop_errors(
             Learner(net, args.frame), demos.states[~held], demos.actions[~held], phases_train
         )
@@ -620,7 +609,7 @@ def main() -> None:
 
         states, labels = demos.states, demos.actions
         if args.relabel_demos:  # the demonstrations' own actions replaced by the labeller's
-            labels = shadow_labels(demos, args.task)
+            labels = shadow_expert(demos, args.task)[0]
         env = ChopsticksEnv(args.task, placement="random", **env_kw)
         rounds = []
         seed = DAGGER_START_SEED

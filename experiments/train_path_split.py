@@ -49,6 +49,8 @@ def step_identity(root: Path) -> dict:
     from lerobot.scripts import lerobot_train
     from lerobot.utils.constants import ACTION, OBS_STATE
 
+    from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR
+
     captured = {}
     update_policy = lerobot_train.update_policy
 
@@ -64,12 +66,11 @@ def step_identity(root: Path) -> dict:
         captured["after"] = copy.deepcopy(policy.state_dict())
         return out
 
-    configs = Path(__file__).parent.parent / "lerobot_chopsticks" / "configs"
     argv = sys.argv
     with tempfile.TemporaryDirectory() as tmp:
         sys.argv = [
             "lerobot-train",
-            f"--config_path={configs / 'bc_objc_noise.json'}",
+            f"--config_path={CONFIGS_DIR / 'bc_objc_noise.json'}",
             "--dataset.repo_id=local/chopsticks_cube",
             f"--dataset.root={root}",
             f"--output_dir={tmp}/out",
