@@ -174,19 +174,44 @@ class Episode:
     phases: list[str] = field(repr=False)
 
 
-def rollout(env, policy, task: str, seed: int, beta: float = 0.0, rng=None) -> Episode:
-    """One episode of ``policy`` (or, with probability ``beta`` per step, the expert) with the
-    mean-style expert labelling every visited state in shadow."""
-    from lerobot_chopsticks.sim.expert import ScriptedExpert
+def make_labeller(task: str, kind: str = "shadow"):
+    """DAgger's labeller: the mean-style expert run in shadow (``shadow``: its phase and counters
+    follow the trajectory), as a function of the state alone (``state``), or with only its closing
+    count (``settle``)."""
+    from lerobot_chopsticks.sim.expert import SETTLE_STEPS, ScriptedExpert
 
-    expert = ScriptedExpert(task, seed=None)
+    class StateLabeller(ScriptedExpert):
+        """The mean-style expert without memory: every call starts from the same phase memory, so
+        descend is 'near the descent path', lift is 'squeezed between the sticks' (no settling count)."""
+
+        def act(self, state: np.ndarray) -> np.ndarray:
+            self.phase, self._closing = "descend", SETTLE_STEPS
+            return super().act(state)
+
+    class SettleLabeller(ScriptedExpert):
+        """As ``StateLabeller``, but keeping the one count the state cannot tell: the steps spent
+        closing (reset on approach), so that the squeeze settles before the lift."""
+
+        def act(self, state: np.ndarray) -> np.ndarray:
+            self.phase = "descend"
+            return super().act(state)
+
+    return {"shadow": ScriptedExpert, "state": StateLabeller, "settle": SettleLabeller}[kind](task, seed=None)
+
+
+def rollout(
+    env, policy, task: str, seed: int, beta: float = 0.0, rng=None, labeller: str = "shadow"
+) -> Episode:
+    """One episode of ``policy`` (or, with probability ``beta`` per step, the expert; ``policy=None``:
+    the labeller drives) with DAgger's labeller (``make_labeller``) labelling every visited state."""
+    expert = make_labeller(task, labeller)
     obs, _ = env.reset(seed=seed)
     states, labels, phases = [], [], []
     done, info, n = False, {}, 0
     while not done:
         state = obs["agent_pos"]
         label = expert.act(state)
-        action = label if (beta > 0 and rng.random() < beta) else policy(state)[0]
+        action = label if policy is None or (beta > 0 and rng.random() < beta) else policy(state)[0]
         states.append(state)
         labels.append(label)
         phases.append(expert.phase)
@@ -197,12 +222,17 @@ def rollout(env, policy, task: str, seed: int, beta: float = 0.0, rng=None) -> E
 
 
 def evaluate(
-    policy, task: str, episodes: int, start_seed: int = VALIDATION_START_SEED, **env_kw
+    policy,
+    task: str,
+    episodes: int,
+    start_seed: int = VALIDATION_START_SEED,
+    labeller: str = "shadow",
+    **env_kw,
 ) -> list[Episode]:
     from lerobot_chopsticks.sim.env import ChopsticksEnv
 
     env = ChopsticksEnv(task, placement="random", **env_kw)
-    out = [rollout(env, policy, task, start_seed + i) for i in range(episodes)]
+    out = [rollout(env, policy, task, start_seed + i, labeller=labeller) for i in range(episodes)]
     env.close()
     return out
 
@@ -409,13 +439,29 @@ def noisy_demos(task: str, episodes: int, pos_std: float, open_std: float, rho: 
     return {"kept": kept, "simulated": seed}
 
 
-# ----------------------------------------------------------------------------- open loop
-def shadow_expert(demos: Demos, task: str) -> tuple[np.ndarray, list[str]]:
-    """DAgger's labeller (the mean-style expert in shadow, as in ``rollout``) along each
-    demonstration: its label and its phase at every state (its counters run per episode)."""
-    from lerobot_chopsticks.sim.expert import ScriptedExpert
+# ----------------------------------------------------------------------------- keyframes
+def keyframe_weights(demos: Demos, window: int, weight: float) -> np.ndarray:
+    """Sampling weights that favour the frames near the expert's decisions (Wen et al., "Keyframe-
+    Focused Visual Imitation Learning", ICML 2021): ``weight`` within ``window`` steps of a frame
+    whose opening command jumps by more than 10 mrad (the close) or whose commanded vertical motion
+    turns from down to up (the lift); 1 elsewhere."""
+    opening_jump = np.abs(np.diff(demos.actions[:, OPENING], prepend=demos.actions[:1, OPENING])) > 0.01
+    dz = demos.actions[:, 2] - demos.states[:, 2]
+    turns_up = (dz > 0) & (np.roll(dz, 1) <= 0)
+    same_episode = demos.episode == np.roll(demos.episode, 1)
+    keys = np.flatnonzero((opening_jump | turns_up) & same_episode)
+    near = np.zeros(len(demos.episode), bool)
+    for k in keys:
+        lo, hi = max(0, k - window), k + window + 1
+        near[lo:hi] |= demos.episode[lo:hi] == demos.episode[k]
+    return np.where(near, weight, 1.0)
 
-    expert = ScriptedExpert(task, seed=None)
+
+# ----------------------------------------------------------------------------- open loop
+def shadow_expert(demos: Demos, task: str, labeller: str = "shadow") -> tuple[np.ndarray, list[str]]:
+    """DAgger's labeller (``make_labeller``, as in ``rollout``) along each demonstration: its label
+    and its phase at every state (its counters run per episode)."""
+    expert = make_labeller(task, labeller)
     labels, phases, last = np.empty_like(demos.actions), [], None
     for i, (state, episode) in enumerate(zip(demos.states, demos.episode, strict=True)):
         if episode != last:
@@ -426,14 +472,14 @@ def shadow_expert(demos: Demos, task: str) -> tuple[np.ndarray, list[str]]:
     return labels, phases
 
 
-def shadow_label_gaps(demos: Demos, task: str, episodes: int) -> dict:
+def shadow_label_gaps(demos: Demos, task: str, episodes: int, labeller: str = "shadow") -> dict:
     """DAgger's labeller (the mean-style expert in shadow, as in ``rollout``) on the demonstrations'
     own states: how far its labels are from the recorded actions of the styled demonstrations."""
     from scipy.spatial.transform import Rotation
 
     keep = np.isin(demos.episode, np.unique(demos.episode)[:episodes])
     demos = Demos(demos.states[keep], demos.actions[keep], demos.episode[keep])
-    labels, actions = shadow_expert(demos, task)[0], demos.actions
+    labels, actions = shadow_expert(demos, task, labeller)[0], demos.actions
     gaps = {
         "position_mm": 1e3 * np.linalg.norm(labels[:, POS] - actions[:, POS], axis=1),
         "orientation_deg": np.degrees(
@@ -490,7 +536,16 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument(
         "mode",
-        choices=["open-loop", "rollouts", "dagger", "noisy-demos", "takeover", "privileged", "shadow-labels"],
+        choices=[
+            "open-loop",
+            "rollouts",
+            "dagger",
+            "noisy-demos",
+            "takeover",
+            "privileged",
+            "shadow-labels",
+            "labeller-drives",
+        ],
     )
     p.add_argument("--data", type=Path, required=True, help="a collected dataset root (one object)")
     p.add_argument("--task", default="cube")
@@ -517,6 +572,14 @@ def main() -> None:
     p.add_argument(
         "--epoch-sampling", action="store_true", help="lerobot-train's order: a permutation per epoch"
     )
+    p.add_argument(
+        "--labeller",
+        choices=["shadow", "state", "settle"],
+        default="shadow",
+        help="DAgger's labeller (make_labeller)",
+    )
+    p.add_argument("--keyframe-weight", type=float, default=1.0, help="rollouts: keyframe_weights")
+    p.add_argument("--keyframe-window", type=int, default=10, help="rollouts: steps either side")
     p.add_argument("--noise-scale", choices=["std", "var", "unit"], default="std", help="sigma_hat")
     p.add_argument("--save", type=Path, default=None, help="save the (last) network's state_dict here")
     p.add_argument("--load", type=Path, default=None, help="takeover: a network saved with --save")
@@ -538,7 +601,7 @@ def main() -> None:
     t0 = time.time()
     result: dict = {"args": {k: str(v) for k, v in vars(args).items()}, "settings": asdict(settings)}
 
-    def fit(states: np.ndarray, actions: np.ndarray) -> BCNetwork:
+    def fit(states: np.ndarray, actions: np.ndarray, weights: np.ndarray | None = None) -> BCNetwork:
         return train(
             states,
             actions,
@@ -546,6 +609,7 @@ def main() -> None:
             args.frame,
             args.steps,
             seed=args.seed,
+            weights=weights,
             noise_scale=args.noise_scale,
             cosine=args.cosine,
             grad_clip=args.grad_clip,
@@ -581,7 +645,11 @@ def main() -> None:
             [privileged_rollout(env, net, args.frame, args.task, s) for s in seeds]
         )
     elif args.mode == "shadow-labels":
-        result["shadow_label_gaps"] = shadow_label_gaps(demos, args.task, args.episodes)
+        result["shadow_label_gaps"] = shadow_label_gaps(demos, args.task, args.episodes, args.labeller)
+    elif args.mode == "labeller-drives":
+        result["validation"] = summarise(
+            evaluate(None, args.task, args.episodes, labeller=args.labeller, **env_kw)
+        )
     elif args.mode == "takeover":
         from lerobot_chopsticks.sim.env import ChopsticksEnv
 
@@ -599,7 +667,11 @@ def main() -> None:
         takeover(env, learner, args.task, seeds[0], "descend", trace)
         result["trace_first_placement_from_descent"] = trace[:200]
     elif args.mode == "rollouts":
-        net = fit(demos.states, demos.actions)
+        weights = None
+        if args.keyframe_weight != 1.0:
+            weights = keyframe_weights(demos, args.keyframe_window, args.keyframe_weight)
+            result["keyframe_fraction"] = float(np.mean(weights > 1))
+        net = fit(demos.states, demos.actions, weights)
         if args.save:
             torch.save(net.state_dict(), args.save)
         eps = evaluate(Learner(net, args.frame), args.task, args.episodes, **env_kw)
@@ -609,7 +681,7 @@ def main() -> None:
 
         states, labels = demos.states, demos.actions
         if args.relabel_demos:  # the demonstrations' own actions replaced by the labeller's
-            labels = shadow_expert(demos, args.task)[0]
+            labels = shadow_expert(demos, args.task, args.labeller)[0]
         env = ChopsticksEnv(args.task, placement="random", **env_kw)
         rounds = []
         seed = DAGGER_START_SEED
@@ -625,7 +697,10 @@ def main() -> None:
             print(json.dumps(rounds[-1]), flush=True)
             if r == args.rounds:
                 break
-            new = [rollout(env, learner, args.task, seed + i) for i in range(args.round_episodes)]
+            new = [
+                rollout(env, learner, args.task, seed + i, labeller=args.labeller)
+                for i in range(args.round_episodes)
+            ]
             seed += args.round_episodes
             rounds[-1]["rollout_success"] = summarise(new)["success"]
             states = np.concatenate([states] + [e.states for e in new])
