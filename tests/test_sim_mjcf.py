@@ -83,8 +83,9 @@ def test_object_geom_takes_the_scene_default_class_and_the_objects_size_and_mass
 
 
 def test_home_keyframe_is_the_layouts_home_pose(model):
-    """The keyframe's joints are what the nominal IK solves for layout's home pose, to the float;
-    its opening is layout's; the env starts there (before its seeded jitter)."""
+    """The keyframe's joints are what the nominal IK solves for layout's home pose (to the float on
+    the Intel Xeon that wrote them, within 1e-15 on other CPUs, whose BLAS kernels differ in the
+    last bit); its opening is layout's; the env starts there (before its seeded jitter)."""
     from lerobot_chopsticks.sim.kinematics import Kinematics
 
     home = model.key("home")
@@ -95,10 +96,10 @@ def test_home_keyframe_is_the_layouts_home_pose(model):
         layout.HOME_POSE, quat, np.array([0.0, -1.4, 2.2, 0.0, 0.0, layout.HOME_ROLL])
     )
     assert residual < 1e-5  # the IK's tolerance
-    np.testing.assert_array_equal(home.qpos[arm], q)
+    np.testing.assert_allclose(home.qpos[arm], q, rtol=0, atol=1e-15)
     assert home.qpos[opening] == layout.HOME_OPENING
     np.testing.assert_array_equal(home.ctrl, home.qpos[[*arm, opening]])
     np.testing.assert_allclose(Kinematics().tip_pose(home.qpos[arm]), layout.home_pose()[:7], atol=1e-5)
     env = ChopsticksEnv(actuation_noise=0.0)
-    np.testing.assert_array_equal(env._home_q, q)
+    np.testing.assert_array_equal(env._home_q, home.qpos[arm])
     assert env._home_opening == layout.HOME_OPENING

@@ -1,13 +1,22 @@
-"""Recorded trajectories: the env and the expert give, bit for bit, what they gave when recorded.
+"""Recorded trajectories: the env and the expert give what they gave when recorded.
 
 Speed work on ``ChopsticksEnv.step``, the IK and ``ScriptedExpert.act`` (issue #15) must not
 change behaviour. ``tests/data/sim_trajectories.npz`` holds expert episodes on each task (model
 error on and off, grid and random placements, seeded and mean styles), a run of random,
 partly out-of-workspace actions (the clamp, IK at its iteration cap and the joint limits) and
-cold IK solves; the test replays them and asks for exact equality (``np.array_equal``, not a
-tolerance). Regenerate only for an intended change of behaviour:
+cold IK solves. On the machine that recorded them the replay is bit for bit; on another CPU,
+NumPy's OpenBLAS picks other kernels and the last bits differ (measured on an AMD EPYC against
+the Intel Xeon recording: expert episodes within 7e-11, the same flags, rewards and hold times).
+So the test asks for exact flags, rewards and hold times and states, actions and IK residuals
+within ``ATOL`` (issue #15's bound). IK at its iteration cap on unreachable targets amplifies such
+differences and then turns them into other local solutions: the random-action run is compared
+over its first ``RANDOM_STEPS_COMPARED`` steps within ``RANDOM_ATOL``, the cold solves where they
+converged.
 
-    MUJOCO_GL=egl PYTHONPATH=. .venv/bin/python tests/test_sim_trajectories.py
+To check that a change is bit-identical, record on the same machine before it and compare after
+(``np.array_equal``); regenerate the file only for an intended change of behaviour:
+
+    MUJOCO_GL=egl PYTHONPATH=. .venv/bin/python tests/test_sim_trajectories.py [OUT.npz]
 """
 
 import os
@@ -38,6 +47,11 @@ CASES = {
     "cube_random_actions": ({"task": "cube"}, 5, "random"),
 }
 FIELDS = ("states", "actions", "rewards", "flags", "ik_residual", "held_time")
+EXACT_FIELDS = ("rewards", "flags", "held_time")
+ATOL = 1e-9
+RANDOM_STEPS_COMPARED = 40  # the AMD replay of the random run leaves the recording at step 44
+RANDOM_ATOL = 1e-6  # and is 2.3e-8 off before it
+IK_TOLERANCE = 1e-5  # Kinematics.solve_ik's default
 
 
 def run_case(env_kwargs: dict, seed: int, style) -> dict[str, np.ndarray]:
@@ -102,12 +116,19 @@ def reference():
 
 
 @pytest.mark.parametrize("name", list(CASES))
-def test_episode_is_bit_identical_to_the_recording(reference, name):
+def test_episode_matches_the_recording(reference, name):
     found = run_case(*CASES[name])
+    random = CASES[name][2] == "random"
+    steps, atol = (RANDOM_STEPS_COMPARED, RANDOM_ATOL) if random else (None, ATOL)
     for field in FIELDS:
         expected = reference[f"{name}/{field}"]
         assert found[field].shape == expected.shape, (field, found[field].shape, expected.shape)
-        assert np.array_equal(found[field], expected), (field, np.abs(found[field] - expected).max())
+        if field in EXACT_FIELDS:
+            assert np.array_equal(found[field], expected), field
+        else:
+            np.testing.assert_allclose(
+                found[field][:steps], expected[:steps], rtol=0, atol=atol, err_msg=field
+            )
 
 
 def test_expert_episodes_in_the_recording_succeed(reference):
@@ -117,16 +138,21 @@ def test_expert_episodes_in_the_recording_succeed(reference):
             assert reference[f"{name}/flags"][-1, 4], name
 
 
-def test_cold_ik_is_bit_identical_to_the_recording(reference):
+def test_cold_ik_matches_the_recording(reference):
     found = cold_ik()
-    for field, value in found.items():
-        assert np.array_equal(value, reference[f"cold_ik/{field}"]), field
+    converged = reference["cold_ik/residual"] <= IK_TOLERANCE
+    assert 5 <= converged.sum() <= 25  # the recording has both kinds
+    np.testing.assert_array_equal(found["residual"] <= IK_TOLERANCE, converged)
+    np.testing.assert_allclose(found["q"][converged], reference["cold_ik/q"][converged], rtol=0, atol=ATOL)
 
 
 if __name__ == "__main__":
-    DATA.parent.mkdir(exist_ok=True)
+    import sys
+
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else DATA
+    out.parent.mkdir(exist_ok=True)
     arrays = record()
-    np.savez_compressed(DATA, **arrays)
+    np.savez_compressed(out, **arrays)
     for name in CASES:
         print(name, len(arrays[f"{name}/actions"]), "steps, success:", bool(arrays[f"{name}/flags"][-1, 4]))
-    print("wrote", DATA, DATA.stat().st_size, "bytes")
+    print("wrote", out, out.stat().st_size, "bytes")
