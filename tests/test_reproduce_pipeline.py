@@ -65,11 +65,30 @@ def test_job_records_count_run_time_not_queue_time(tmp_path):
     import time
     from concurrent.futures import ProcessPoolExecutor
 
-    from lerobot_chopsticks.reproduce.pipeline import Stages, _run_jobs
+    from lerobot_chopsticks.reproduce.jobs import Job, Stages, run_jobs
 
     stages = Stages(tmp_path)
-    jobs = [(f"job:{i}", time.sleep, (0.3,)) for i in range(3)]  # one worker: queued one after another
+    jobs = [Job(f"job:{i}", time.sleep, (0.3,)) for i in range(3)]  # one worker: queued one after another
     with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
-        _run_jobs(pool, stages, jobs, "test")
-    seconds = [json.loads(stages.record(name).read_text())["seconds"] for name, *_ in jobs]
+        run_jobs(pool, stages, jobs, "test")
+    seconds = [json.loads(stages.record(job.name).read_text())["seconds"] for job in jobs]
     assert all(0.25 <= s <= 0.5 for s in seconds), seconds  # the last one queued ~0.6 s
+
+
+def test_unfinished_jobs_start_from_cleared_outputs_and_finished_ones_are_skipped(tmp_path):
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from lerobot_chopsticks.reproduce.jobs import Job, Stages, run_jobs
+
+    stages = Stages(tmp_path)
+    stages.finish("job:done", 1.0)
+    leftovers = {name: tmp_path / name for name in ("done", "todo")}
+    for path in leftovers.values():
+        path.mkdir()
+    jobs = [Job(f"job:{name}", dict, (), (path,)) for name, path in leftovers.items()]
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        run_jobs(pool, stages, jobs, "test")
+    assert leftovers["done"].is_dir() and not leftovers["todo"].exists()
+    assert json.loads(stages.record("job:done").read_text())["seconds"] == 1.0
+    assert stages.done("job:todo")

@@ -19,7 +19,6 @@ Stages, resumable as ``reproduce``'s (records in ``DIR/stages``; a finished one 
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
 import shutil
 import sys
@@ -29,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_chopsticks.reproduce.jobs import Stages, worker_pool
 from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, SCALES
 
 DAGGER_START_SEED = 300_000
@@ -228,16 +228,13 @@ def _check_settings(out: Path, cfg: DaggerConfig) -> str | None:
 
 
 def run(cfg: DaggerConfig) -> int:
-    from lerobot_chopsticks.reproduce.pipeline import Stages, _init_worker
-
     error = _check_arguments(cfg) or _check_settings(cfg.output_dir, cfg)
     if error is not None:
         print(error, file=sys.stderr)
         return 2
     out = cfg.output_dir
     stages = Stages(out)
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(1, mp_context=context, initializer=_init_worker) as pool:
+    with worker_pool(1) as pool:
         stages.run("demos", lambda: demos(out, cfg), [data_dir(out, 0)])
         stages.run("train:0", lambda: train(out, cfg, 0, pool), [out / "train" / "round_0"])
         print(f"round 0: {_labels(data_dir(out, 0))} labels (demonstrations)", flush=True)

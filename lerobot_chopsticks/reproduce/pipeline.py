@@ -1,7 +1,7 @@
 """``lerobot-chopsticks reproduce --output_dir=DIR``: the paper's Table I, Fig. 4 and Fig. 5 in simulation.
 
 Stages, each resumable (a finished stage leaves ``DIR/stages/<name>.json`` and is skipped when
-the command runs again; an unfinished one is redone from scratch):
+the command runs again; an unfinished one is redone from scratch: :mod:`.jobs`):
 
 1. ``collect:<object>``        expert demonstrations (``lerobot-chopsticks collect``), one dataset per object
 2. ``train:<agent>:<object>``  the six agents of Table I (``lerobot-train --config_path=configs/<agent>.json``)
@@ -14,20 +14,16 @@ the command runs again; an unfinished one is redone from scratch):
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
-import shutil
 import sys
 import time
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
+from lerobot_chopsticks.reproduce.jobs import Job, Stages, output_to, run_jobs, worker_pool
 from lerobot_chopsticks.reproduce.report import AGENTS, OBJECTS, ROWS
 
 # The agents' lerobot-train configs, package data (in a checkout also at the root: configs/ links here).
@@ -86,36 +82,6 @@ class ReproduceConfig:
     def __post_init__(self):
         if self.scale not in SCALES:
             raise ValueError(f"scale must be one of {', '.join(SCALES)}; got {self.scale!r}")
-
-
-class Stages:
-    """Runs named stages once: a finished stage's record in ``DIR/stages`` makes it a no-op."""
-
-    def __init__(self, out: Path):
-        self.dir = out / "stages"
-        self.dir.mkdir(parents=True, exist_ok=True)
-
-    def record(self, name: str) -> Path:
-        return self.dir / f"{name.replace(':', '__')}.json"
-
-    def done(self, name: str) -> bool:
-        return self.record(name).is_file()
-
-    def finish(self, name: str, seconds: float, **details) -> None:
-        tmp = self.record(name).with_suffix(".tmp")
-        tmp.write_text(json.dumps({"stage": name, "seconds": round(seconds, 1), **details}, indent=2))
-        tmp.replace(self.record(name))
-
-    def run(self, name: str, fn: Callable[[], dict | None], outputs: list[Path] = ()) -> bool:
-        """Run ``fn`` unless ``name`` is done; its ``outputs`` are cleared first. True if it ran."""
-        if self.done(name):
-            return False
-        for path in outputs:
-            shutil.rmtree(path, ignore_errors=True)
-        start = time.perf_counter()
-        details = fn() or {}
-        self.finish(name, time.perf_counter() - start, **details)
-        return True
 
 
 def dataset_dir(out: Path, obj: str) -> Path:
@@ -178,27 +144,6 @@ def train_args(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> 
     )
 
 
-@contextmanager
-def _output_to(log: Path):
-    """Send this process's stdout and stderr (file descriptors included) to ``log``."""
-    log.parent.mkdir(parents=True, exist_ok=True)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = os.dup(1), os.dup(2)
-    with log.open("w") as f:
-        os.dup2(f.fileno(), 1)
-        os.dup2(f.fileno(), 2)
-        try:
-            yield
-        finally:
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os.dup2(saved[0], 1)
-            os.dup2(saved[1], 2)
-            os.close(saved[0])
-            os.close(saved[1])
-
-
 def train(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> dict:
     """Train one agent of Table I; its log goes to ``logs/``."""
     args = train_args(out, agent, obj, scale, configs)
@@ -213,7 +158,7 @@ def run_lerobot_train(args: list[str], log: Path, checkpoint: Path) -> dict:
 
     argv = sys.argv
     try:
-        with _output_to(log):
+        with output_to(log):
             print("lerobot-train " + " ".join(args), flush=True)
             sys.argv = ["lerobot-train", *args]
             lerobot_train.main()
@@ -228,7 +173,7 @@ def evaluate(out: Path, row: str, obj: str, scale: Scale) -> dict:
     """Evaluate one row on one object; writes eval/<row>/<obj>.json and the visited states (.npy)."""
     from lerobot_chopsticks.reproduce.evaluate import evaluate_policy, replay_demonstrations
 
-    with _output_to(out / "logs" / f"eval_{row}_{obj}.log"):
+    with output_to(out / "logs" / f"eval_{row}_{obj}.log"):
         if row == "replay":
             result = replay_demonstrations(obj, dataset_dir(out, obj), scale.trials, scale.episode_length)
         else:
@@ -276,44 +221,6 @@ def noise_gym(out: Path, scale: Scale) -> dict:
 
 
 # --------------------------------------------------------------------------------------- driver
-def _init_worker() -> None:
-    import torch
-
-    torch.set_num_threads(1)  # one process per core; the networks are tiny
-    if sys.platform == "linux":  # die with the pipeline rather than run its queue on as an orphan
-        import ctypes
-        import signal
-
-        ctypes.CDLL("libc.so.6").prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-
-
-def _timed(fn: Callable, *args) -> tuple[float, dict | None]:
-    """``fn(*args)`` and the seconds it ran, measured in the worker: not the time queued."""
-    start = time.perf_counter()
-    result = fn(*args)
-    return time.perf_counter() - start, result
-
-
-def _run_jobs(
-    pool: ProcessPoolExecutor, stages: Stages, jobs: list[tuple[str, Callable, tuple]], desc: str
-) -> None:
-    """Run the jobs ``(stage name, function, args)`` not done yet on ``pool``, with a progress bar.
-
-    A job's record is written here, once its result is back: a job that dies leaves none.
-    """
-    from tqdm import tqdm
-
-    todo = [job for job in jobs if not stages.done(job[0])]
-    with tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="job", file=sys.stdout) as bar:
-        started = {pool.submit(_timed, fn, *args): name for name, fn, args in todo}
-        for future in as_completed(started):
-            name = started[future]
-            seconds, result = future.result()
-            stages.finish(name, seconds, **(result or {}))
-            bar.set_postfix_str(name)
-            bar.update(1)
-
-
 def run(cfg: ReproduceConfig) -> int:
     scale = SCALES[cfg.scale]
     out = cfg.output_dir
@@ -327,18 +234,15 @@ def run(cfg: ReproduceConfig) -> int:
             f"collect:{obj}", lambda obj=obj: collect(out, obj, scale, cfg.workers), [dataset_dir(out, obj)]
         )
 
-    train_jobs = [(f"train:{a}:{o}", train, (out, a, o, scale, cfg.configs)) for a in AGENTS for o in OBJECTS]
-    eval_jobs = [(f"eval:{row}:{o}", evaluate, (out, row, o, scale)) for row, _ in ROWS for o in OBJECTS]
-    for name, *_ in train_jobs:
-        if not stages.done(name):  # an interrupted training restarts from scratch
-            shutil.rmtree(policy_dir(out, *name.split(":")[1:]), ignore_errors=True)
-    context = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(cfg.workers, mp_context=context, initializer=_init_worker)
-    try:
-        _run_jobs(pool, stages, train_jobs, "train")
-        _run_jobs(pool, stages, eval_jobs, "evaluate")
-    finally:
-        pool.shutdown(cancel_futures=True)  # after a failure, start no queued job
+    train_jobs = [  # an interrupted training restarts from scratch
+        Job(f"train:{a}:{o}", train, (out, a, o, scale, cfg.configs), (policy_dir(out, a, o),))
+        for a in AGENTS
+        for o in OBJECTS
+    ]
+    eval_jobs = [Job(f"eval:{row}:{o}", evaluate, (out, row, o, scale)) for row, _ in ROWS for o in OBJECTS]
+    with worker_pool(cfg.workers) as pool:
+        run_jobs(pool, stages, train_jobs, "train")
+        run_jobs(pool, stages, eval_jobs, "evaluate")
 
     stages.run("report", lambda: {"table": report(out)})
     if not cfg.skip_noise_gym:

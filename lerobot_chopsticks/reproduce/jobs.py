@@ -1,0 +1,135 @@
+"""Resumable stages and the worker processes that run them, for ``reproduce`` and ``dagger``.
+
+A finished stage leaves ``DIR/stages/<name>.json`` (its seconds and details) and is skipped when
+the command runs again; an unfinished one has its outputs cleared and is redone from scratch.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import shutil
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+
+def _clear(paths: Iterable[Path]) -> None:
+    for path in paths:
+        shutil.rmtree(path, ignore_errors=True)
+
+
+class Stages:
+    """Runs named stages once: a finished stage's record in ``DIR/stages`` makes it a no-op."""
+
+    def __init__(self, out: Path):
+        self.dir = out / "stages"
+        self.dir.mkdir(parents=True, exist_ok=True)
+
+    def record(self, name: str) -> Path:
+        return self.dir / f"{name.replace(':', '__')}.json"
+
+    def done(self, name: str) -> bool:
+        return self.record(name).is_file()
+
+    def finish(self, name: str, seconds: float, **details) -> None:
+        tmp = self.record(name).with_suffix(".tmp")
+        tmp.write_text(json.dumps({"stage": name, "seconds": round(seconds, 1), **details}, indent=2))
+        tmp.replace(self.record(name))
+
+    def run(self, name: str, fn: Callable[[], dict | None], outputs: Iterable[Path] = ()) -> bool:
+        """Run ``fn`` in this process unless ``name`` is done; its ``outputs`` are cleared first.
+        True if it ran."""
+        if self.done(name):
+            return False
+        _clear(outputs)
+        start = time.perf_counter()
+        details = fn() or {}
+        self.finish(name, time.perf_counter() - start, **details)
+        return True
+
+
+@dataclass(frozen=True)
+class Job:
+    """A stage run in a worker process: ``fn(*args)``, its ``outputs`` cleared before it starts."""
+
+    name: str
+    fn: Callable[..., dict | None]
+    args: tuple = ()
+    outputs: tuple[Path, ...] = ()
+
+
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)  # one process per core; the networks are tiny
+    if sys.platform == "linux":  # die with the pipeline rather than run its queue on as an orphan
+        import ctypes
+        import signal
+
+        ctypes.CDLL("libc.so.6").prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+@contextmanager
+def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+    """``workers`` fresh (spawned) single-threaded processes; on leaving, queued jobs are dropped
+    (after a failure, start no queued job)."""
+    context = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
+    try:
+        yield pool
+    finally:
+        pool.shutdown(cancel_futures=True)
+
+
+def _timed(fn: Callable, *args) -> tuple[float, dict | None]:
+    """``fn(*args)`` and the seconds it ran, measured in the worker: not the time queued."""
+    start = time.perf_counter()
+    result = fn(*args)
+    return time.perf_counter() - start, result
+
+
+def run_jobs(pool: ProcessPoolExecutor, stages: Stages, jobs: list[Job], desc: str) -> None:
+    """Run the ``jobs`` not done yet on ``pool``, with a progress bar.
+
+    A job's record is written here, once its result is back: a job that dies leaves none.
+    """
+    from tqdm import tqdm
+
+    todo = [job for job in jobs if not stages.done(job.name)]
+    for job in todo:
+        _clear(job.outputs)
+    with tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="job", file=sys.stdout) as bar:
+        started = {pool.submit(_timed, job.fn, *job.args): job.name for job in todo}
+        for future in as_completed(started):
+            name = started[future]
+            seconds, result = future.result()
+            stages.finish(name, seconds, **(result or {}))
+            bar.set_postfix_str(name)
+            bar.update(1)
+
+
+@contextmanager
+def output_to(log: Path):
+    """Send this process's stdout and stderr (file descriptors included) to ``log``."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with log.open("w") as f:
+        os.dup2(f.fileno(), 1)
+        os.dup2(f.fileno(), 2)
+        try:
+            yield
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
