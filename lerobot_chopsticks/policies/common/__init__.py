@@ -5,7 +5,8 @@
 - ``mlp``: the fully connected network (also used by the MuJoCo noise experiments);
 - ``bc``: the BC network, its loss and its noise injection;
 - ``knn``: the k-NN's features, k-d tree, index and state history;
-- ``stats``: the dataset's states and their statistics in the policy's frame.
+- ``stats``: the dataset's states and their statistics in the policy's frame;
+- ``processors``: the processor factory (the frame pair) that their ``processor_*`` modules name.
 
 ``noise_bc``, ``knn`` and ``bc_knn_ensemble`` import from here; no policy imports another one's
 ``modeling_*`` module. Nothing here registers a type.

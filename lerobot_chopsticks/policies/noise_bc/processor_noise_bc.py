@@ -1,23 +1,5 @@
-"""Pre- and post-processors of ``noise_bc``: the frame pair of :mod:`lerobot_chopsticks.frames`."""
+"""Pre- and post-processors of ``noise_bc``: the learned policies' frame pair, under the name LeRobot looks up."""
 
-from __future__ import annotations
+from lerobot_chopsticks.policies.common.processors import make_frame_policy_processors
 
-from typing import Any
-
-import torch
-from lerobot.processor import PolicyAction, PolicyProcessorPipeline
-
-from lerobot_chopsticks.frames import make_frame_pre_post_processors
-from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import NoiseBCConfig
-
-
-def make_noise_bc_pre_post_processors(
-    config: NoiseBCConfig,
-    dataset_stats: dict[str, dict[str, torch.Tensor]] | None = None,
-) -> tuple[
-    PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
-    PolicyProcessorPipeline[PolicyAction, PolicyAction],
-]:
-    """``dataset_stats`` (the raw dataset's, passed by lerobot-train) are not used: the policy
-    normalises in the model with the statistics of the frame-transformed states."""
-    return make_frame_pre_post_processors(config)
+make_noise_bc_pre_post_processors = make_frame_policy_processors
