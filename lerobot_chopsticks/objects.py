@@ -1,4 +1,5 @@
-"""The paper's three objects and their dataset task strings (no MuJoCo import: data tools use it)."""
+"""The paper's three objects, their dataset task strings and Table I labels (no MuJoCo import: data
+tools use it)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ class ObjectSpec:
     half_size: float
     mass: float  # kg
     task: str  # the dataset's task string
+    label: str  # its column in Table I
 
     @property
     def width(self) -> float:
@@ -23,13 +25,28 @@ class ObjectSpec:
 
 OBJECTS: dict[str, ObjectSpec] = {
     "cube": ObjectSpec(
-        "cube", "box", 0.005, 0.0012, "pick up the 10 mm cube with the chopsticks and hold it"
+        "cube",
+        "box",
+        half_size=0.005,
+        mass=0.0012,
+        task="pick up the 10 mm cube with the chopsticks and hold it",
+        label="Cube",
     ),
     "ball20": ObjectSpec(
-        "ball20", "sphere", 0.010, 0.004, "pick up the 20 mm ball with the chopsticks and hold it"
+        "ball20",
+        "sphere",
+        half_size=0.010,
+        mass=0.004,
+        task="pick up the 20 mm ball with the chopsticks and hold it",
+        label="Ball ⌀20 mm",
     ),
     "ball14": ObjectSpec(
-        "ball14", "sphere", 0.007, 0.003, "pick up the 14 mm ball with the chopsticks and hold it"
+        "ball14",
+        "sphere",
+        half_size=0.007,
+        mass=0.003,
+        task="pick up the 14 mm ball with the chopsticks and hold it",
+        label="Ball ⌀14 mm",
     ),
 }
 
@@ -40,3 +57,11 @@ def object_spec(task: str) -> ObjectSpec:
         return OBJECTS[task]
     except KeyError:
         raise ValueError(f"unknown task {task!r}; expected one of {sorted(OBJECTS)}") from None
+
+
+def object_of_task(task: str) -> str:
+    """The name of the object whose dataset task string is ``task``."""
+    for name, spec in OBJECTS.items():
+        if spec.task == task:
+            return name
+    raise ValueError(f"unknown task description {task!r}; known: {[s.task for s in OBJECTS.values()]}")

@@ -17,7 +17,6 @@ from lerobot_chopsticks.layout import GRID, grid_cell
 from lerobot_chopsticks.reproduce.shift import covariate_shift, pca_basis, relative_pose
 
 OBJECTS: tuple[str, ...] = tuple(objects.OBJECTS)  # cube, ball20, ball14: the columns of Table I
-OBJECT_LABELS = {"cube": "Cube", "ball20": "Ball ⌀20 mm", "ball14": "Ball ⌀14 mm"}
 # Rows of Table I: key, label. The trained agents' keys are the names of their configs/ files.
 ROWS: tuple[tuple[str, str], ...] = (
     ("expert", "Expert"),
@@ -110,7 +109,7 @@ def claim_tests(results: dict[str, dict[str, dict]]) -> list[dict]:
 
 def table_markdown(rows: list[dict], intervals: bool = False) -> str:
     """The paper's layout (ours / paper, %); with ``intervals``, ours with its 95 % interval."""
-    header = ["Method"] + [f"{OBJECT_LABELS.get(c, 'All')} sim / paper" for c in (*OBJECTS, "all")]
+    header = ["Method", *(f"{objects.OBJECTS[c].label} sim / paper" for c in OBJECTS), "All sim / paper"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
         cells = []

@@ -7,19 +7,11 @@ import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import OBS_STATE
 
-from lerobot_chopsticks.objects import OBJECTS
+from lerobot_chopsticks.objects import object_of_task
 from lerobot_chopsticks.policies.chopsticks_expert.configuration_chopsticks_expert import (
     ChopsticksExpertConfig,
 )
 from lerobot_chopsticks.sim.expert import ScriptedExpert
-
-
-def task_from_description(description: str) -> str:
-    """The object name whose dataset task string is ``description``."""
-    for name, spec in OBJECTS.items():
-        if spec.task == description:
-            return name
-    raise ValueError(f"unknown task description {description!r}; known: {[s.task for s in OBJECTS.values()]}")
 
 
 class ChopsticksExpertPolicy(PreTrainedPolicy):
@@ -55,7 +47,7 @@ class ChopsticksExpertPolicy(PreTrainedPolicy):
             descriptions = batch.get("task")
             if descriptions is None:
                 raise ValueError("chopsticks_expert: set --policy.task or provide the batch's 'task' strings")
-            tasks = [task_from_description(d) for d in descriptions]
+            tasks = [object_of_task(d) for d in descriptions]
         return [ScriptedExpert(task, seed=self._style_seed()) for task in tasks]
 
     @torch.no_grad()
