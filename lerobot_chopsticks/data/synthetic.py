@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from lerobot_chopsticks.data.trajectory import EpisodeInfo, Trajectory
-from lerobot_chopsticks.layout import OBJECT, OPENING, POS, QUAT, STATE_DIM, canonicalize_quat
+from lerobot_chopsticks.layout import FPS, OBJECT, OPENING, POS, QUAT, STATE_DIM, canonicalize_quat
 
 
 def synthetic_trajectory(
-    seed: int, length: int = 600, object_name: str = "ball14", fps: int = 100
+    seed: int, length: int = 600, object_name: str = "ball14", fps: int = FPS
 ) -> Trajectory:
     """A smooth random tip path with a unit quaternion, an opening in [0, 0.4] rad and an object
     that is lifted in the second half; the action is the next state's pose."""
@@ -18,11 +19,8 @@ def synthetic_trajectory(
     states = np.empty((steps, STATE_DIM))
     start = np.array([0.42, 0.0, 0.12]) + rng.uniform(-0.03, 0.03, 3)
     states[:, POS] = start + np.cumsum(rng.normal(0.0, 2e-4, (steps, 3)), axis=0)
-    axis_angle = np.cumsum(rng.normal(0.0, 2e-3, (steps, 3)), axis=0) + np.array([0.0, 0.7, 0.0])
-    angle = np.linalg.norm(axis_angle, axis=1, keepdims=True)
-    states[:, QUAT] = canonicalize_quat(
-        np.hstack([np.cos(angle / 2), np.sin(angle / 2) * axis_angle / angle])
-    )
+    rotation_vectors = np.cumsum(rng.normal(0.0, 2e-3, (steps, 3)), axis=0) + np.array([0.0, 0.7, 0.0])
+    states[:, QUAT] = canonicalize_quat(Rotation.from_rotvec(rotation_vectors).as_quat(scalar_first=True))
     states[:, OPENING] = 0.2 + 0.15 * np.sin(np.linspace(0.0, np.pi, steps) + rng.uniform(0, 1))
     states[:, OBJECT] = [*rng.uniform([0.35, -0.08], [0.5, 0.08]), 0.007]
     states[steps // 2 :, OBJECT.start + 2] += np.linspace(0.0, 0.04, steps - steps // 2)
