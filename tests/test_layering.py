@@ -98,6 +98,11 @@ def test_frames_depends_on_the_layout_only():
     assert _imports(f"{PACKAGE}.frames", MODULES[f"{PACKAGE}.frames"]) == {f"{PACKAGE}.layout"}
 
 
+def test_the_job_runner_knows_no_stage():
+    """``reproduce/jobs.py`` runs any stage: it imports none of the package (the stages import it)."""
+    assert _imports(f"{PACKAGE}.reproduce.jobs", MODULES[f"{PACKAGE}.reproduce.jobs"]) == set()
+
+
 @pytest.mark.parametrize("policy", POLICIES)
 def test_no_policy_imports_another_policy(policy):
     prefix = f"{PACKAGE}.policies.{policy}"
