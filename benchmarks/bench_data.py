@@ -40,9 +40,9 @@ from lerobot_chopsticks.data.raw import read_raw, write_raw
 from lerobot_chopsticks.data.synthetic import synthetic_trajectory
 from lerobot_chopsticks.data.writer import task_string
 from lerobot_chopsticks.layout import FPS, OBJECT
+from lerobot_chopsticks.objects import OBJECTS
 
 PAPER_DEMOS = 500
-OBJECTS = ("cube", "ball20", "ball14")
 
 
 def _collect(root: Path, task: str, episodes: int, workers: int) -> dict:

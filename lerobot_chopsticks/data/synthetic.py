@@ -6,7 +6,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from lerobot_chopsticks.data.trajectory import EpisodeInfo, Trajectory
-from lerobot_chopsticks.layout import FPS, OBJECT, OPENING, POS, QUAT, STATE_DIM, canonicalize_quat
+from lerobot_chopsticks.layout import FPS, HOME_POSE, OBJECT, OPENING, POS, QUAT, STATE_DIM, canonicalize_quat
 
 
 def synthetic_trajectory(
@@ -17,7 +17,7 @@ def synthetic_trajectory(
     rng = np.random.default_rng(seed)
     steps = length + 1
     states = np.empty((steps, STATE_DIM))
-    start = np.array([0.42, 0.0, 0.12]) + rng.uniform(-0.03, 0.03, 3)
+    start = HOME_POSE + rng.uniform(-0.03, 0.03, 3)  # around the home tip position
     states[:, POS] = start + np.cumsum(rng.normal(0.0, 2e-4, (steps, 3)), axis=0)
     rotation_vectors = np.cumsum(rng.normal(0.0, 2e-3, (steps, 3)), axis=0) + np.array([0.0, 0.7, 0.0])
     states[:, QUAT] = canonicalize_quat(Rotation.from_rotvec(rotation_vectors).as_quat(scalar_first=True))
