@@ -561,6 +561,7 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=25, help="validation rollouts")
     p.add_argument("--rounds", type=int, default=4, help="DAgger rounds")
     p.add_argument("--round-episodes", type=int, default=50, help="DAgger rollouts per round")
+    p.add_argument("--aggregate-steps", type=int, default=None, help="dagger: first N steps per rollout")
     p.add_argument("--no-model-error", action="store_true")
     p.add_argument("--residual", action="store_true", help="BCSettings.residual_pose")
     p.add_argument("--opening-eta", type=float, default=None, help="BCSettings.opening_noise_eta")
@@ -703,8 +704,9 @@ def main() -> None:
             ]
             seed += args.round_episodes
             rounds[-1]["rollout_success"] = summarise(new)["success"]
-            states = np.concatenate([states] + [e.states for e in new])
-            labels = np.concatenate([labels] + [e.labels for e in new])
+            keep = slice(args.aggregate_steps)  # None: whole episodes, failed tails too
+            states = np.concatenate([states] + [e.states[keep] for e in new])
+            labels = np.concatenate([labels] + [e.labels[keep] for e in new])
             if args.save:
                 np.savez(args.save.with_name(f"{args.save.stem}_data.npz"), states=states, actions=labels)
         result["rounds"] = rounds
