@@ -22,7 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -176,9 +176,10 @@ class Episode:
 
 def make_labeller(task: str, kind: str = "shadow"):
     """DAgger's labeller: the mean-style expert run in shadow (``shadow``: its phase and counters
-    follow the trajectory), as a function of the state alone (``state``), or with only its closing
-    count (``settle``)."""
-    from lerobot_chopsticks.sim.expert import SETTLE_STEPS, ScriptedExpert
+    follow the trajectory), as a function of the state alone (``state``, ``ramp``), or with only its
+    closing count (``settle``)."""
+    from lerobot_chopsticks.sim.expert import SETTLE_STEPS, ScriptedExpert, Style
+    from lerobot_chopsticks.sim.scene import plate_of
 
     class StateLabeller(ScriptedExpert):
         """The mean-style expert without memory: every call starts from the same phase memory, so
@@ -196,7 +197,26 @@ def make_labeller(task: str, kind: str = "shadow"):
             self.phase = "descend"
             return super().act(state)
 
-    return {"shadow": ScriptedExpert, "state": StateLabeller, "settle": SettleLabeller}[kind](task, seed=None)
+    class RampLabeller(StateLabeller):
+        """As ``StateLabeller``, but squeezed sticks move at 20 % of the speed, rising to full speed
+        over the object's first 3 mm above its rest: a slow start of the lift instead of a count."""
+
+        def act(self, state: np.ndarray) -> np.ndarray:
+            rest = plate_of(task).top + self.object.half_size
+            lifted = max(0.0, float(state[OBJECT][2]) - rest)
+            squeezed = state[OPENING] < self._contact + 0.015
+            self.style = replace(
+                Style(), speed=Style().speed * (min(1.0, 0.2 + lifted / 0.003) if squeezed else 1.0)
+            )
+            return super().act(state)
+
+    labellers = {
+        "shadow": ScriptedExpert,
+        "state": StateLabeller,
+        "settle": SettleLabeller,
+        "ramp": RampLabeller,
+    }
+    return labellers[kind](task, seed=None)
 
 
 def rollout(

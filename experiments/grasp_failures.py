@@ -10,7 +10,9 @@ validation placements with the ``settle`` labeller in shadow (which names the ph
 per failure the phases reached and how far the object rose; then, at the close onset (the first
 step at which the opening is 20 mrad below the expert's open angle), the object in the sticks'
 frame and how far the tip moves in the next 10 steps, for the demonstrations and for the agent's
-successes and failures.
+successes and failures. Last, whether the labeller can recover: the agent is rolled out again and
+handed over to a fresh ``settle`` labeller ``--handover-after`` steps after the labeller's phase
+first became "lift", and the labeller's success from there is counted.
 """
 
 from __future__ import annotations
@@ -79,6 +81,25 @@ def failure(episode: bc_study.Episode) -> dict:
     }
 
 
+def handover(policy, task: str, seed: int, after: int) -> tuple[bool, bool]:
+    """(handed over, success): the agent drives until the labeller in shadow has said "lift"
+    ``after`` times, then the labeller drives."""
+    from lerobot_chopsticks.sim.env import ChopsticksEnv
+
+    env = ChopsticksEnv(task, placement="random")
+    labeller = bc_study.make_labeller(task, "settle")
+    obs, _ = env.reset(seed=seed)
+    lifts, done, info = 0, False, {}
+    while not done:
+        state = obs["agent_pos"]
+        label = labeller.act(state)
+        lifts += labeller.phase == "lift"
+        obs, _, terminated, truncated, info = env.step(label if lifts >= after else policy(state)[0])
+        done = terminated or truncated
+    env.close()
+    return lifts >= after, bool(info["is_success"])
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--task", default="cube")
@@ -86,6 +107,7 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=1001)
     p.add_argument("--episodes", type=int, default=25)
     p.add_argument("--demo-episodes", type=int, default=200, help="demonstrations to compare with")
+    p.add_argument("--handover-after", type=int, default=20, help="labeller's lift steps before it drives")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args()
     torch.set_num_threads(1)
@@ -111,7 +133,8 @@ def main() -> None:
         grad_clip=10,
         epoch_sampling=True,
     )
-    episodes = bc_study.evaluate(bc_study.Learner(net, "object"), args.task, args.episodes, labeller="settle")
+    learner = bc_study.Learner(net, "object")
+    episodes = bc_study.evaluate(learner, args.task, args.episodes, labeller="settle")
     opened = bc_study.make_labeller(args.task, "settle")._opened
     demo_rows = [
         close_onset_features(demos.states[demos.episode == e], opened)
@@ -127,6 +150,15 @@ def main() -> None:
         "validation": bc_study.summarise(episodes),
         "failures": [failure(e) for e in episodes if not e.success],
         "at_close_onset": {k: summarise_features([r for r in v if r is not None]) for k, v in groups.items()},
+    }
+    handed = [
+        handover(learner, args.task, bc_study.VALIDATION_START_SEED + i, args.handover_after)
+        for i in range(args.episodes)
+    ]
+    result["handover_to_labeller"] = {
+        "after_lift_steps": args.handover_after,
+        "handed_over": sum(h for h, _ in handed),
+        "labeller_succeeds": sum(ok for h, ok in handed if h),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1, default=float))
