@@ -46,6 +46,8 @@ from lerobot_chopsticks.reproduce.report import wilson
 
 VALIDATION_START_SEED = 200_000
 DAGGER_START_SEED = 300_000
+DEPTH_TOLERANCE = 0.003  # m: the depth labeller lifts only with the tip this close above the grasp
+LABELLERS = ("shadow", "state", "settle", "ramp", "depth")  # make_labeller's kinds
 
 
 @dataclass
@@ -177,8 +179,10 @@ class Episode:
 def make_labeller(task: str, kind: str = "shadow"):
     """DAgger's labeller: the mean-style expert run in shadow (``shadow``: its phase and counters
     follow the trajectory), as a function of the state alone (``state``, ``ramp``), or with only its
-    closing count (``settle``)."""
+    closing count (``settle``, ``depth``)."""
+    from lerobot_chopsticks.layout import orientation_quat
     from lerobot_chopsticks.sim.expert import SETTLE_STEPS, ScriptedExpert, Style
+    from lerobot_chopsticks.sim.expert import _rotate as rotate
     from lerobot_chopsticks.sim.scene import plate_of
 
     class StateLabeller(ScriptedExpert):
@@ -210,11 +214,26 @@ def make_labeller(task: str, kind: str = "shadow"):
             )
             return super().act(state)
 
+    class DepthLabeller(SettleLabeller):
+        """As ``SettleLabeller``, but the closing count stops short of the lift while the tip is more
+        than ``DEPTH_TOLERANCE`` above the grasp height: a squeeze above the grasp is labelled "keep closing
+        and descend", not "lift" (the object held, the grasp height moves with it)."""
+
+        def act(self, state: np.ndarray) -> np.ndarray:
+            obj, s = state[OBJECT], self.style
+            grasp_quat = orientation_quat(float(np.arctan2(obj[1], obj[0])) + s.yaw_offset, s.pitch, s.roll)
+            grasp_z = obj[2] - rotate(grasp_quat, self._offset)[2]
+            grasp_z = max(grasp_z, obj[2] - self.object.half_size + self._stick_radius + 0.0015)
+            if state[2] - grasp_z > DEPTH_TOLERANCE:
+                self._closing = min(self._closing, SETTLE_STEPS - 1)
+            return super().act(state)
+
     labellers = {
         "shadow": ScriptedExpert,
         "state": StateLabeller,
         "settle": SettleLabeller,
         "ramp": RampLabeller,
+        "depth": DepthLabeller,
     }
     return labellers[kind](task, seed=None)
 
@@ -595,7 +614,7 @@ def main() -> None:
     )
     p.add_argument(
         "--labeller",
-        choices=["shadow", "state", "settle"],
+        choices=LABELLERS,
         default="shadow",
         help="DAgger's labeller (make_labeller)",
     )

@@ -162,11 +162,7 @@ def main() -> None:
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1, default=float))
-    print(
-        json.dumps(
-            {"validation": result["validation"], "at_close_onset": result["at_close_onset"]}, default=float
-        )
-    )
+    print(json.dumps({k: result[k] for k in ("validation", "handover_to_labeller")}, default=float))
 
 
 if __name__ == "__main__":
