@@ -13,8 +13,10 @@ The trainer is a bare in-memory loop over the project's own BC network and loss
 ~20x faster than ``lerobot-train`` and is for sweeps only (every agent of the final table is trained
 by ``lerobot-train``). Evaluation is on validation placements: uniform random, seeds
 ``VALIDATION_START_SEED`` + i (never the Table I grid). DAgger's own rollouts use seeds from
-``DAGGER_START_SEED``; its labeller is the mean-style scripted expert run in shadow along the
-learner's trajectory (its phase counters follow the learner's states).
+``DAGGER_START_SEED``; its labeller is ``make_labeller``'s (``--labeller``): by default the
+mean-style scripted expert run in shadow along the learner's trajectory (its phase counters follow
+the learner's states), or versions of it without that history. ``labeller-drives`` lets a labeller
+drive the robot itself on the validation placements.
 """
 
 from __future__ import annotations
