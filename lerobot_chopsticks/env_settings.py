@@ -25,6 +25,7 @@ class EnvSettings:
     camera: str = CAMERA
     width: int = 320  # rendered image (px)
     height: int = 240
+    video_fps: int = 25  # Hz of new frames in render()'s videos (divides the 100 Hz control rate)
 
 
 DEFAULTS = EnvSettings()

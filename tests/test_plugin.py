@@ -127,27 +127,20 @@ def test_lerobot_train_parses_our_policy(tmp_path):
 
 
 def test_import_is_cheap(tmp_path):
+    # Cheap by what it loads, not by a timing (issue #15: no timing assertions in tests; a time
+    # limit fails on a loaded machine and passes on a slow import that happens to be fast there).
     found = run_python(
         """
-        import json, os, sys, time
+        import json, os, sys
         import torch, lerobot.configs, lerobot.envs, lerobot.robots, lerobot.teleoperators, gymnasium  # needed anyway
-        start = time.perf_counter()
         import lerobot_chopsticks
-        seconds = time.perf_counter() - start
         heavy = ["mujoco", "pinocchio", "lerobot.datasets", "lerobot.policies.factory", "matplotlib", "scipy"]
-        print(json.dumps({
-            "seconds": seconds,
-            "loaded": [m for m in heavy if m in sys.modules],
-            "files": os.listdir("."),
-        }))
+        print(json.dumps({"loaded": [m for m in heavy if m in sys.modules], "files": os.listdir(".")}))
         """,
         tmp_path,
     )
     assert found["loaded"] == []  # no MuJoCo model, no kinematics, no dataset or policy machinery
     assert found["files"] == []  # nothing written
-    # Beyond what LeRobot's own config modules cost, our config modules are a fraction of a second
-    # even on a loaded 2-core machine; importing mujoco/pinocchio/datasets takes several seconds.
-    assert found["seconds"] < 3.0, found
 
 
 def test_registering_the_plugin_imports_no_mujoco_pinocchio_or_matplotlib(tmp_path):

@@ -232,6 +232,23 @@ def test_rgb_array_rendering_offscreen():
     env.close()
 
 
+def test_render_draws_a_video_frame_every_fps_over_video_fps_steps_and_repeats_it_between():
+    env = exact_env(render_mode="rgb_array", width=64, height=48, video_fps=25)  # every 4th step
+    env.reset(seed=0)
+    frames, images = [], []
+    for _ in range(9):
+        frames.append(env.render())
+        images.append(env.camera_image())
+        env.step(hold_action(env) + np.r_[0.0, 0.0, 0.003, np.zeros(5)])
+    for step, frame in enumerate(frames):
+        np.testing.assert_array_equal(frame, images[step - step % 4])
+    assert np.any(frames[4] != frames[0]) and np.any(frames[8] != frames[4])  # the arm moved
+    env.reset(seed=0)
+    np.testing.assert_array_equal(env.render(), images[0])  # a reset draws anew
+    assert exact_env().render() is None  # no render mode, no frame
+    env.close()
+
+
 # -------------------------------------------------------------------------------- determinism
 def test_same_seed_same_run_without_actuation_noise():
     a, b = rollout(exact_env(), seed=11, steps=60), rollout(exact_env(), seed=11, steps=60)
@@ -258,6 +275,7 @@ def test_invalid_constructor_arguments():
         ({"render_mode": "human"}, "render_mode"),
         ({"actuation_noise": -1.0}, "actuation_noise"),
         ({"model_error": -1.0}, "model_error"),
+        ({"video_fps": 30}, "video_fps"),
     ]:
         with pytest.raises(ValueError, match=field):
             ChopsticksEnv(**kwargs)

@@ -135,7 +135,7 @@ def _episode(env, expert, video: bool, seed: int, dart: tuple[float, float] | No
         states.append(state)
         actions.append(action)
         if video:
-            images.append(env.render())
+            images.append(env.camera_image())
         if dart is not None:
             action = action + noise_rng.normal(0.0, 1.0, ACTION_DIM) * noise_std
         obs, _, terminated, truncated, info = env.step(action)

@@ -51,6 +51,8 @@ class ChopsticksEnvConfig(EnvConfig):
     observation_width: int = DEFAULTS.width
     # rendered image height (px)
     observation_height: int = DEFAULTS.height
+    # rate of new frames in render()'s videos (Hz, divides fps; frames repeat in between)
+    video_fps: int = DEFAULTS.video_fps
     # the env's observation and action features (LeRobot's EnvConfig)
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
@@ -103,4 +105,5 @@ class ChopsticksEnvConfig(EnvConfig):
             "camera": self.camera,
             "width": self.observation_width,
             "height": self.observation_height,
+            "video_fps": self.video_fps,
         }

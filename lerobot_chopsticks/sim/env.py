@@ -73,6 +73,7 @@ class ChopsticksEnv(gym.Env):
         camera: str = DEFAULTS.camera,
         width: int = DEFAULTS.width,
         height: int = DEFAULTS.height,
+        video_fps: int = DEFAULTS.video_fps,
     ):
         if placement not in ("random", "grid"):
             raise ValueError(f"placement must be 'random' or 'grid', got {placement!r}")
@@ -82,6 +83,8 @@ class ChopsticksEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if actuation_noise < 0:
             raise ValueError(f"actuation_noise must be >= 0, got {actuation_noise}")
+        if video_fps < 1 or FPS % video_fps:
+            raise ValueError(f"video_fps must divide the control rate {FPS}, got {video_fps}")
         self.task = task
         self.object = object_spec(task)
         self.placement = placement
@@ -92,6 +95,7 @@ class ChopsticksEnv(gym.Env):
         self.obs_type = obs_type
         self.render_mode = render_mode
         self.camera, self.width, self.height = camera, width, height
+        self._video_stride = FPS // video_fps
 
         self.model = build_model(task)
         self.data = mujoco.MjData(self.model)
@@ -117,6 +121,7 @@ class ChopsticksEnv(gym.Env):
         self._rest_z = self.plate.top + self.object.half_size
         self._hold_steps = round(HOLD_TIME * FPS)
         self._renderer: mujoco.Renderer | None = None
+        self._video_frame: tuple[int, np.ndarray] | None = None  # (step, frame) render() drew last
 
         self.action_space = gym.spaces.Box(
             low=np.array([*WORKSPACE_LOW, -1, -1, -1, -1, OPENING_RANGE[0]], dtype=np.float32),
@@ -170,7 +175,7 @@ class ChopsticksEnv(gym.Env):
         state = self.state
         obs = {"agent_pos": state, "environment_state": state[layout.OBJECT]}
         if self.obs_type == "pixels_state":
-            obs["pixels"] = {self.camera: self.render()}
+            obs["pixels"] = {self.camera: self.camera_image()}
         return obs
 
     def _info(self, **extra: Any) -> dict[str, Any]:
@@ -213,6 +218,7 @@ class ChopsticksEnv(gym.Env):
         self._episode_rng = rng
         self._steps = 0
         self._held = 0
+        self._video_frame = None
         return self._observation(), self._info()
 
     # ----------------------------------------------------------------------------- step
@@ -283,11 +289,23 @@ class ChopsticksEnv(gym.Env):
         return not touching.isdisjoint(self._bottom_geoms) and not touching.isdisjoint(self._top_geoms)
 
     # ----------------------------------------------------------------------------- render
-    def render(self) -> np.ndarray:
+    def camera_image(self) -> np.ndarray:
+        """The camera's image of the current state (``width`` x ``height``), drawn now."""
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.model, self.height, self.width)
         self._renderer.update_scene(self.data, camera=self.camera)
         return self._renderer.render()
+
+    def render(self) -> np.ndarray | None:
+        """The video frame (gymnasium's ``render``; None without a render mode): the camera image,
+        drawn anew every ``FPS / video_fps`` steps and repeated in between, so a video keeps the
+        env's ``render_fps`` timing at a fraction of the drawing (software OpenGL: ~10 ms a frame)."""
+        if self.render_mode is None:
+            return None
+        step = self._steps - self._steps % self._video_stride
+        if self._video_frame is None or self._video_frame[0] != step:
+            self._video_frame = (step, self.camera_image())
+        return self._video_frame[1]
 
     def close(self) -> None:
         if self._renderer is not None:

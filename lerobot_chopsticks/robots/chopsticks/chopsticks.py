@@ -132,7 +132,7 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
     def get_observation(self) -> RobotObservation:
         obs: RobotObservation = dict(zip(STATE_NAMES, self._state.tolist(), strict=True))
         if self.cameras:
-            obs[CAMERA] = self.env.render()
+            obs[CAMERA] = self.env.camera_image()
         return obs
 
     @check_if_not_connected
