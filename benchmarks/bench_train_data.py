@@ -61,7 +61,10 @@ def time_batches(dataset, batches: int) -> tuple[float, list]:
 
 def same_batch(a: dict, b: dict) -> bool:
     return a.keys() == b.keys() and all(
-        torch.equal(a[k], b[k]) if isinstance(a[k], torch.Tensor) else a[k] == b[k] for k in a
+        a[k].dtype == b[k].dtype and torch.equal(a[k], b[k])
+        if isinstance(a[k], torch.Tensor)
+        else a[k] == b[k]
+        for k in a
     )
 
 

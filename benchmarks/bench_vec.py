@@ -28,6 +28,9 @@ import tempfile
 import time
 from pathlib import Path
 
+# Imported here, as lerobot-eval's script does: the async env's forkserver preloads __main__, so
+# its workers start with LeRobot imported, as lerobot-eval's do.
+import lerobot.scripts.lerobot_eval  # noqa: F401
 import numpy as np
 
 VIDEO_EPISODES = 10  # lerobot_eval's max_episodes_rendered
