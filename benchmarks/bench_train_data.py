@@ -7,7 +7,7 @@ Measures, in one run on one machine:
   frame read by ``__getitem__``, and, when the installed LeRobot has it (docs/lerobot_getitems.patch),
   the whole batch read by ``__getitems__``: seconds per batch, and whether both give the same batch;
 - ``lerobot-train --config_path=configs/bc_objc_noise.json`` for ``--train-steps`` steps with each of
-  ``--options`` (LeRobot's flags): steps/s from LeRobot's last log window, 1 / (updt_s + data_s),
+  ``--options`` (LeRobot's flags, without ``--``): steps/s from LeRobot's last log window, 1 / (updt_s + data_s),
   and from the wall clock of the whole run;
 - the bare in-memory loop of the same model, loss and noise (benchmarks/bench_policies.py), the
   floor: each figure as a ratio to it.
@@ -97,7 +97,7 @@ def lerobot_train(repo_id: str, root: Path, steps: int, option: str, out: Path) 
         f"--steps={steps}",
         f"--log_freq={max(1, steps // 3)}",
         f"--output_dir={out}",
-        *option.split(),
+        f"--{option}",
     ]
     start = time.perf_counter()
     result = subprocess.run(
@@ -127,8 +127,8 @@ def main() -> None:
     parser.add_argument(
         "--options",
         nargs="*",
-        default=["--num_workers=0", "--num_workers=1", "--num_workers=2", "--dataset.streaming=true"],
-        help="lerobot-train flags, one measurement each",
+        default=["num_workers=0", "num_workers=1", "num_workers=2", "dataset.streaming=true"],
+        help="lerobot-train flags without their leading --, one measurement each",
     )
     parser.add_argument("--out", type=Path, default=Path("outputs/bench_train_data.json"))
     args = parser.parse_args()

@@ -56,8 +56,8 @@ def test_tiny_bench_train_data_reports_the_loader_and_lerobot_train_beside_the_b
     )  # fmt: skip
     out = tmp_path / "bench_train_data.json"
     argv = ["--repo-id", "local/tiny", "--root", str(data), "--batches", "1", "--train-steps", "2"]
-    run_bench("bench_train_data.py", [*argv, "--options", "--num_workers=0", "--out", str(out)], tmp_path)
+    run_bench("bench_train_data.py", [*argv, "--options", "num_workers=0", "--out", str(out)], tmp_path)
     found = json.loads(out.read_text())
     assert found["fetch"]["per_item_s_per_batch"] > 0 and found["bare_loop_steps_per_s"] > 0
     (train,) = found["train"]
-    assert train["option"] == "--num_workers=0" and train["steady_steps_per_s"] > 0
+    assert train["option"] == "num_workers=0" and train["steady_steps_per_s"] > 0
