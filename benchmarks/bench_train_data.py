@@ -100,9 +100,8 @@ def lerobot_train(repo_id: str, root: Path, steps: int, option: str, out: Path) 
         f"--{option}",
     ]
     start = time.perf_counter()
-    result = subprocess.run(
-        command, capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}
-    )
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}  # 1 thread, like the bare loop
+    result = subprocess.run(command, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - start
     if result.returncode != 0:
         return {"option": option, "error": result.stderr.strip().splitlines()[-1]}
