@@ -41,7 +41,7 @@ def test_tiny_bench_vec_reports_sync_async_and_the_collector_beside_the_bare_env
         (env, render) for env in ("SyncVectorEnv", "AsyncVectorEnv") for render in (False, True)
     }
     for row in rows.values():
-        assert row["steps_per_s"] > 0 and row["over_bare"] > 0 and row["cpu_us_per_step"] > 0
+        assert row["steps_per_s"] > 0 and row["over_bare"] > 0 and row["cpu_us_per_step"] >= 0  # 10 ms ticks
         assert row["frames_rendered"] == (2 * 3 if row["render"] else 0)
     (collect,) = found["collect"]
     assert collect["workers"] == 1 and collect["frames"] > 0 and collect["frames_per_s"] > 0
