@@ -49,7 +49,7 @@ from lerobot_chopsticks.reproduce.report import wilson
 VALIDATION_START_SEED = 200_000
 DAGGER_START_SEED = 300_000
 DEPTH_TOLERANCE = 0.003  # m: the depth labeller lifts only with the tip this close above the grasp
-LABELLERS = ("shadow", "state", "settle", "ramp", "depth")  # make_labeller's kinds
+LABELLERS = ("shadow", "state", "settle", "ramp", "depth", "geometric")  # make_labeller's kinds
 
 
 @dataclass
@@ -181,7 +181,7 @@ class Episode:
 def make_labeller(task: str, kind: str = "shadow"):
     """DAgger's labeller: the mean-style expert run in shadow (``shadow``: its phase and counters
     follow the trajectory), as a function of the state alone (``state``, ``ramp``), or with only its
-    closing count (``settle``, ``depth``)."""
+    closing count (``settle``, ``depth``, ``geometric``)."""
     from lerobot_chopsticks.layout import orientation_quat
     from lerobot_chopsticks.sim.expert import SETTLE_STEPS, ScriptedExpert, Style
     from lerobot_chopsticks.sim.expert import _rotate as rotate
@@ -230,7 +230,19 @@ def make_labeller(task: str, kind: str = "shadow"):
                 self._closing = min(self._closing, SETTLE_STEPS - 1)
             return super().act(state)
 
+    class GeometricLabeller(SettleLabeller):
+        """As ``SettleLabeller``, but without the expert's opening-keyed close rule (close once the
+        opening is 20 mrad below open): sticks that began to close away from the grasp, not yet
+        squeezed, are labelled "open and descend" instead of "keep closing"."""
+
+        def act(self, state: np.ndarray) -> np.ndarray:
+            if self._contact + 0.01 < state[OPENING] < self._opened - 0.02:
+                state = state.copy()
+                state[OPENING] = self._opened - 0.02  # the rule's bound, which it does not pass
+            return super().act(state)
+
     labellers = {
+        "geometric": GeometricLabeller,
         "shadow": ScriptedExpert,
         "state": StateLabeller,
         "settle": SettleLabeller,

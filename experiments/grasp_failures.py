@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from lerobot_chopsticks.layout import OBJECT, OPENING, POS, QUAT
+from lerobot_chopsticks.policies.common.bc import BCNetwork
 
 FEATURES = ("object_dip_mm", "rel_x_mm", "rel_y_mm", "rel_z_mm", "tip_dz_next_10_mm")
 
@@ -108,6 +109,7 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=25)
     p.add_argument("--demo-episodes", type=int, default=200, help="demonstrations to compare with")
     p.add_argument("--handover-after", type=int, default=20, help="labeller's lift steps before it drives")
+    p.add_argument("--load", type=Path, default=None, help="a saved network (state_dict) instead of training")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args()
     torch.set_num_threads(1)
@@ -123,16 +125,21 @@ def main() -> None:
             opening_weight=None,
         )
     )
-    net = bc_study.train(
-        demos.states,
-        demos.actions,
-        settings,
-        "object",
-        10_000,
-        seed=args.seed,
-        grad_clip=10,
-        epoch_sampling=True,
-    )
+    if args.load is None:
+        net = bc_study.train(
+            demos.states,
+            demos.actions,
+            settings,
+            "object",
+            10_000,
+            seed=args.seed,
+            grad_clip=10,
+            epoch_sampling=True,
+        )
+    else:  # e.g. a DAgger round's network (bc_study.py dagger --save)
+        net = BCNetwork(settings.hidden_dims, settings.residual_pose)
+        net.load_state_dict(torch.load(args.load))
+        net.eval()
     learner = bc_study.Learner(net, "object")
     episodes = bc_study.evaluate(learner, args.task, args.episodes, labeller="settle")
     opened = bc_study.make_labeller(args.task, "settle")._opened
