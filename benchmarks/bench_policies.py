@@ -293,14 +293,16 @@ def bench_chunk_select_action(
 def lerobot_train(
     dataset,
     steps: int,
-    num_workers: int,
+    num_workers: int | None,
     out: Path,
     config: str = "bc_objc_noise",
     batch_size: int | None = 256,
     log_freq: int | None = None,
+    extra: tuple[str, ...] = (),
 ) -> tuple[float, str]:
     """Wall-clock seconds of one lerobot-train run of configs/<config>.json, and its log
-    (``batch_size=None``: the config's)."""
+    (``batch_size`` or ``num_workers`` None: the config's; ``extra``: more lerobot-train flags).
+    A failed run raises ``subprocess.CalledProcessError`` with its output."""
     command = [
         str(Path(sys.executable).parent / "lerobot-train"),
         f"--config_path={CONFIGS / f'{config}.json'}",
@@ -308,9 +310,10 @@ def lerobot_train(
         f"--dataset.root={dataset.root}",
         f"--steps={steps}",
         *([f"--batch_size={batch_size}"] if batch_size is not None else []),
-        f"--num_workers={num_workers}",
+        *([f"--num_workers={num_workers}"] if num_workers is not None else []),
         f"--log_freq={log_freq or min(steps, 200)}",
         f"--output_dir={out}",
+        *extra,
     ]
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}  # 1 thread, like the bare loop
     start = time.perf_counter()

@@ -24,11 +24,12 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_policies import CONFIGS, bare_loop_steps_per_s, steady_steps_per_s
+from bench_policies import bare_loop_steps_per_s, lerobot_train, steady_steps_per_s
 
 BATCH = 256
 
@@ -88,24 +89,16 @@ def bench_fetch(repo_id: str, root: Path, batches: int) -> dict:
     return found
 
 
-def lerobot_train(repo_id: str, root: Path, steps: int, option: str, out: Path) -> dict:
-    command = [
-        str(Path(sys.executable).parent / "lerobot-train"),
-        f"--config_path={CONFIGS / 'bc_objc_noise.json'}",
-        f"--dataset.repo_id={repo_id}",
-        f"--dataset.root={root}",
-        f"--steps={steps}",
-        f"--log_freq={max(1, steps // 3)}",
-        f"--output_dir={out}",
-        f"--{option}",
-    ]
-    start = time.perf_counter()
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}  # 1 thread, like the bare loop
-    result = subprocess.run(command, capture_output=True, text=True, env=env)
-    wall = time.perf_counter() - start
-    if result.returncode != 0:
-        return {"option": option, "error": result.stderr.strip().splitlines()[-1]}
-    steady, update, data = steady_steps_per_s(result.stdout + result.stderr)
+def lerobot_train_with(repo_id: str, root: Path, steps: int, option: str, out: Path) -> dict:
+    """One lerobot-train run of configs/bc_objc_noise.json with the flag ``--<option>``."""
+    dataset = SimpleNamespace(repo_id=repo_id, root=root)
+    try:
+        wall, log = lerobot_train(
+            dataset, steps, None, out, batch_size=None, log_freq=max(1, steps // 3), extra=(f"--{option}",)
+        )
+    except subprocess.CalledProcessError as e:
+        return {"option": option, "error": e.stderr.strip().splitlines()[-1]}
+    steady, update, data = steady_steps_per_s(log)
     return {
         "option": option,
         "steady_steps_per_s": steady,
@@ -148,7 +141,7 @@ def main() -> None:
     found["train"] = []
     with tempfile.TemporaryDirectory() as tmp:
         for i, option in enumerate(args.options):
-            row = lerobot_train(args.repo_id, args.root, args.train_steps, option, Path(tmp) / str(i))
+            row = lerobot_train_with(args.repo_id, args.root, args.train_steps, option, Path(tmp) / str(i))
             found["train"].append(row)
             if "error" in row:
                 print(f"lerobot-train {option}: failed: {row['error']}")
