@@ -207,9 +207,12 @@ def make_labeller(task: str, kind: str = "shadow"):
         """As ``StateLabeller``, but squeezed sticks move at 20 % of the speed, rising to full speed
         over the object's first 3 mm above its rest: a slow start of the lift instead of a count."""
 
+        def __init__(self, task: str, seed: int | None = None):
+            super().__init__(task, seed)
+            self.rest_z = plate_of(task).top + self.object.half_size  # once, not per step (builds the model)
+
         def act(self, state: np.ndarray) -> np.ndarray:
-            rest = plate_of(task).top + self.object.half_size
-            lifted = max(0.0, float(state[OBJECT][2]) - rest)
+            lifted = max(0.0, float(state[OBJECT][2]) - self.rest_z)
             squeezed = state[OPENING] < self._contact + 0.015
             self.style = replace(
                 Style(), speed=Style().speed * (min(1.0, 0.2 + lifted / 0.003) if squeezed else 1.0)
