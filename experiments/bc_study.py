@@ -31,13 +31,11 @@ import numpy as np
 import torch
 from lerobot.optim.schedulers import CosineDecayWithWarmupSchedulerConfig
 from torch import Tensor
-from torch.nn.functional import normalize
 
 from lerobot_chopsticks.frames import action_from_object_frame, action_to_object_frame, state_to_object_frame
-from lerobot_chopsticks.layout import OBJECT, OPENING, POS, QUAT
+from lerobot_chopsticks.layout import ACTION_DIM, OBJECT, OPENING, POS, QUAT, STATE_DIM
 from lerobot_chopsticks.noise import inject_state_noise
 from lerobot_chopsticks.policies.common.bc import (
-    MIN_STD,
     BCNetwork,
     noise_scales,
     pose_loss,
@@ -103,15 +101,18 @@ def train(
     cosine: bool = False,
     grad_clip: float | None = None,
     epoch_sampling: bool = False,
+    phases: np.ndarray | None = None,
 ) -> BCNetwork:
     """The project's BC network trained on (states, actions) with its own loss and noise.
 
     Batches are drawn with replacement, or with ``epoch_sampling`` as lerobot-train's
-    EpisodeAwareSampler does: a new permutation each epoch, its last short batch kept.
+    EpisodeAwareSampler does: a new permutation each epoch, its last short batch kept. With
+    ``phases`` (index into ``PHASES`` per frame) the network is a :class:`PhaseBC` given them.
     """
     torch.manual_seed(seed)
     s, a = to_frame(states, actions, frame)
-    net = BCNetwork(settings.hidden_dims, settings.residual_pose)
+    net = (BCNetwork if phases is None else PhaseBC)(settings.hidden_dims, settings.residual_pose)
+    ph = None if phases is None else torch.as_tensor(phases)
     std, mean = s.std(0), s.mean(0)
     net.set_state_stats({"mean": mean.numpy(), "std": std.numpy()})
     dims = noise_scales(settings)
@@ -138,8 +139,9 @@ def train(
         state = s[idx]
         if settings.noise_eta > 0:
             state, _ = inject_state_noise(state, sigma_hat, settings.noise_eta, settings.noise_fraction, dims)
+        out = net(state) if ph is None else net(state, ph[idx])
         loss, _ = pose_loss(
-            net(state), a[idx], settings.position_weight, settings.rotation_weight, settings.opening_weight
+            out, a[idx], settings.position_weight, settings.rotation_weight, settings.opening_weight
         )
         opt.zero_grad()
         loss.backward()
@@ -328,49 +330,16 @@ def demo_phases(root: Path, demos: Demos, task: str) -> np.ndarray:
     return np.array(phases)
 
 
-class PhaseBC(torch.nn.Module):
+class PhaseBC(BCNetwork):
     """BC given the expert's phase (one-hot) beside the 11-D state: what the state hides of it."""
 
-    def __init__(self, base: BCNetwork):
-        super().__init__()
-        self.base = base
-        self.base.mlp = build_mlp(len(base.state_mean) + len(PHASES), 8, [64, 32])
+    def __init__(self, hidden_dims: list[int], residual_pose: bool = False):
+        super().__init__(hidden_dims, residual_pose)
+        self.mlp = build_mlp(STATE_DIM + len(PHASES), ACTION_DIM, hidden_dims)
 
     def forward(self, state: Tensor, phase: Tensor) -> Tensor:
-        b = self.base
-        scale = torch.where(b.state_std > MIN_STD, b.state_std, torch.ones_like(b.state_std))
-        x = torch.cat(
-            [(state - b.state_mean) / scale, torch.nn.functional.one_hot(phase, len(PHASES)).float()], -1
-        )
-        out = b.mlp(x)
-        return torch.cat(
-            [out[:, POS], normalize(out[:, QUAT], dim=-1), out[:, OPENING : OPENING + 1]], dim=-1
-        )
-
-
-def train_privileged(
-    states, actions, phases, settings: BCSettings, frame: str, steps: int, seed: int
-) -> PhaseBC:
-    torch.manual_seed(seed)
-    s, a = to_frame(states, actions, frame)
-    net = PhaseBC(BCNetwork(settings.hidden_dims))
-    net.base.set_state_stats({"mean": s.mean(0).numpy(), "std": s.std(0).numpy()})
-    ph = torch.as_tensor(phases)
-    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
-    gen = torch.Generator().manual_seed(seed)
-    for _ in range(steps):
-        idx = torch.randint(len(s), (256,), generator=gen)
-        loss, _ = pose_loss(
-            net(s[idx], ph[idx]),
-            a[idx],
-            settings.position_weight,
-            settings.rotation_weight,
-            settings.opening_weight,
-        )
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    return net.eval()
+        x = torch.cat([self.normalise(state), torch.nn.functional.one_hot(phase, len(PHASES)).float()], -1)
+        return self.pose_from_output(state, self.mlp(x))
 
 
 def privileged_rollout(env, net: PhaseBC, frame: str, task: str, seed: int) -> bool:
@@ -658,7 +627,9 @@ def main() -> None:
     t0 = time.time()
     result: dict = {"args": {k: str(v) for k, v in vars(args).items()}, "settings": asdict(settings)}
 
-    def fit(states: np.ndarray, actions: np.ndarray, weights: np.ndarray | None = None) -> BCNetwork:
+    def fit(
+        states: np.ndarray, actions: np.ndarray, weights: np.ndarray | None = None, phases=None
+    ) -> BCNetwork:
         return train(
             states,
             actions,
@@ -671,6 +642,7 @@ def main() -> None:
             cosine=args.cosine,
             grad_clip=args.grad_clip,
             epoch_sampling=args.epoch_sampling,
+            phases=phases,
         )
 
     if args.mode == "open-loop":
@@ -693,9 +665,7 @@ def main() -> None:
 
         phases = demo_phases(args.data, demos, args.task)
         result["demo_phase_fractions"] = {p: float(np.mean(phases == i)) for i, p in enumerate(PHASES)}
-        net = train_privileged(
-            demos.states, demos.actions, phases, settings, args.frame, args.steps, args.seed
-        )
+        net = fit(demos.states, demos.actions, phases=phases)
         env = ChopsticksEnv(args.task, placement="random", **env_kw)
         seeds = range(VALIDATION_START_SEED, VALIDATION_START_SEED + args.episodes)
         result["validation"] = summarise_bools(

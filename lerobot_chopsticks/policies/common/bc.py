@@ -92,8 +92,15 @@ class BCNetwork(nn.Module):
         self._stats_checked = True
 
     def forward(self, state: Tensor) -> Tensor:
+        return self.pose_from_output(state, self.mlp(self.normalise(state)))
+
+    def normalise(self, state: Tensor) -> Tensor:
+        """The MLP's input: the state standardised by the dataset's statistics."""
         scale = torch.where(self.state_std > MIN_STD, self.state_std, torch.ones_like(self.state_std))
-        out = self.mlp((state - self.state_mean) / scale)
+        return (state - self.state_mean) / scale
+
+    def pose_from_output(self, state: Tensor, out: Tensor) -> Tensor:
+        """The target pose from the MLP's output (relative to ``state``'s pose with ``residual_pose``)."""
         position, quat = out[:, POS], out[:, QUAT]
         if self.residual_pose:
             position = state[:, POS] + RESIDUAL_POSITION_SCALE * position
