@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from lerobot.optim.schedulers import CosineDecayWithWarmupSchedulerConfig
+from scipy.spatial.transform import Rotation
 from torch import Tensor
 
 from lerobot_chopsticks.frames import action_from_object_frame, action_to_object_frame, state_to_object_frame
@@ -77,14 +78,40 @@ def load_demos(root: Path, episodes: int | None = None) -> Demos:
     return Demos(states, actions, episode)
 
 
+def _sticks_rotation(states: np.ndarray) -> torch.Tensor:
+    """(N, 3, 3) rotations of the states' sticks (wxyz quaternions) into the world."""
+    matrices = Rotation.from_quat(np.asarray(states)[:, QUAT], scalar_first=True).as_matrix()
+    return torch.as_tensor(matrices, dtype=torch.float32)
+
+
 def to_frame(states: np.ndarray, actions: np.ndarray | None, frame: str):
+    """States and actions in ``frame``: robot, object (positions relative to the object) or
+    sticks (those relative positions rotated into the state's sticks frame, where the expert
+    decides: ``x`` along the sticks, ``y`` towards the top stick)."""
     s = torch.as_tensor(states, dtype=torch.float32)
     a = None if actions is None else torch.as_tensor(actions, dtype=torch.float32)
-    if frame == "object":
+    if frame in ("object", "sticks"):
         origin = s[:, OBJECT]
         s = state_to_object_frame(s)
         a = None if a is None else action_to_object_frame(a, origin)
+    if frame == "sticks":
+        to_sticks = _sticks_rotation(states).transpose(1, 2)
+        s[:, POS] = (to_sticks @ s[:, POS, None])[..., 0]
+        if a is not None:
+            a[:, POS] = (to_sticks @ a[:, POS, None])[..., 0]
     return s, a
+
+
+def from_frame(actions: Tensor, states: np.ndarray, frame: str) -> Tensor:
+    """Robot-frame actions from ``frame``'s (the inverse of :func:`to_frame` on the action)."""
+    out = actions.clone()
+    if frame == "sticks":
+        out[:, POS] = (_sticks_rotation(states) @ out[:, POS, None])[..., 0]
+    if frame in ("object", "sticks"):
+        out = action_from_object_frame(
+            out, torch.as_tensor(np.asarray(states)[:, OBJECT], dtype=torch.float32)
+        )
+    return out
 
 
 def train(
@@ -164,9 +191,7 @@ class Learner:
         states = np.atleast_2d(states)
         with torch.no_grad():
             s, _ = to_frame(states, None, self.frame)
-            out = self.net(s)
-            if self.frame == "object":
-                out = action_from_object_frame(out, torch.as_tensor(states[:, OBJECT], dtype=torch.float32))
+            out = from_frame(self.net(s), states, self.frame)
         return out.numpy().astype(np.float64)
 
 
@@ -353,9 +378,7 @@ def privileged_rollout(env, net: PhaseBC, frame: str, task: str, seed: int) -> b
         expert.act(state)
         with torch.no_grad():
             s, _ = to_frame(state[None], None, frame)
-            out = net(s, torch.tensor([PHASES.index(expert.phase)]))
-            if frame == "object":
-                out = action_from_object_frame(out, torch.as_tensor(state[None, OBJECT], dtype=torch.float32))
+            out = from_frame(net(s, torch.tensor([PHASES.index(expert.phase)])), state[None], frame)
         obs, _, terminated, truncated, info = env.step(out.numpy()[0].astype(np.float64))
         if terminated or truncated:
             return bool(info["is_success"])
@@ -575,7 +598,7 @@ def main() -> None:
     p.add_argument("--data", type=Path, required=True, help="a collected dataset root (one object)")
     p.add_argument("--task", default="cube")
     p.add_argument("--demos", type=int, default=None, help="first N demonstrations (default all)")
-    p.add_argument("--frame", default="object", choices=["robot", "object"])
+    p.add_argument("--frame", default="object", choices=["robot", "object", "sticks"])
     p.add_argument("--eta", type=float, default=0.0)
     p.add_argument("--hidden", default="", help="e.g. 64x32")
     p.add_argument("--noise-dims", default="", help="comma-separated state names (default all)")
