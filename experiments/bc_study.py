@@ -253,7 +253,7 @@ def make_labeller(task: str, kind: str = "shadow"):
 
         def act(self, state: np.ndarray) -> np.ndarray:
             obj, s = state[OBJECT], self.style
-            grasp_quat = orientation_quat(float(np.arctan2(obj[1], obj[0])) + s.yaw_offset, s.pitch, s.roll)
+            grasp_quat = orientation_quat(float(self.heading(obj)), s.pitch, s.roll)
             grasp_z = obj[2] - rotate(grasp_quat, self._offset)[2]
             grasp_z = max(grasp_z, obj[2] - self.object.half_size + self._stick_radius + 0.0015)
             if state[2] - grasp_z > DEPTH_TOLERANCE:
@@ -439,18 +439,39 @@ class OUNoise:
         return self.n
 
 
-def noisy_demos(task: str, episodes: int, pos_std: float, open_std: float, rho: float, out: Path):
+def face_aligned_expert(task: str):
+    """The scripted expert with the sticks' heading taken from the cube's faces (world x: the
+    cube rests axis-aligned) instead of the object's bearing from the base, turned by the style."""
+    from lerobot_chopsticks.sim.expert import ScriptedExpert
+
+    class FaceAlignedExpert(ScriptedExpert):
+        def heading(self, obj: np.ndarray) -> float:
+            return self.style.yaw_offset
+
+    return FaceAlignedExpert(task)
+
+
+def noisy_demos(
+    task: str,
+    episodes: int,
+    pos_std: float,
+    open_std: float,
+    rho: float,
+    out: Path,
+    face_aligned: bool = False,
+):
     """Expert demonstrations (seeded styles, random placements, seeds 0..) whose executed command
     carries OU noise. Two files from the same rollouts: ``out`` labels the states with the clean
     expert action (DART), ``out`` with ``_executed`` added with the executed one (a noisy human
-    operator's recorded command). Failed episodes are dropped, as the collector drops them."""
+    operator's recorded command). Failed episodes are dropped, as the collector drops them.
+    ``face_aligned``: :func:`face_aligned_expert` demonstrates."""
     from tqdm import tqdm
 
     from lerobot_chopsticks.sim.env import ChopsticksEnv
     from lerobot_chopsticks.sim.expert import ScriptedExpert
 
     env = ChopsticksEnv(task, placement="random")
-    expert = ScriptedExpert(task)
+    expert = face_aligned_expert(task) if face_aligned else ScriptedExpert(task)
     noise = OUNoise(np.random.default_rng(12345), pos_std, open_std, rho)
     S, A, X, E = [], [], [], []
     seed, kept = 0, 0
@@ -637,13 +658,20 @@ def main() -> None:
     p.add_argument("--open-noise", type=float, default=0.015, help="noisy-demos: rad")
     p.add_argument("--rho", type=float, default=0.95, help="noisy-demos: per-step correlation")
     p.add_argument("--npz", type=Path, default=None, help="noisy-demos: output file")
+    p.add_argument("--face-aligned", action="store_true", help="noisy-demos: face_aligned_expert")
     args = p.parse_args()
     torch.set_num_threads(1)
     env_kw = {"model_error": 0.0, "actuation_noise": 0.0} if args.no_model_error else {}
     settings = settings_from(args)
     if args.mode == "noisy-demos":
         n = args.demos or 500
-        print(json.dumps(noisy_demos(args.task, n, args.pos_noise, args.open_noise, args.rho, args.npz)))
+        print(
+            json.dumps(
+                noisy_demos(
+                    args.task, n, args.pos_noise, args.open_noise, args.rho, args.npz, args.face_aligned
+                )
+            )
+        )
         return
     demos = load_demos(args.data, args.demos)
     n_eps = len(np.unique(demos.episode))

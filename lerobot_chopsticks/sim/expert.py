@@ -108,8 +108,7 @@ class ScriptedExpert:
         s = self.style
         half_size = self.object.half_size
         length, radius = self._stick_length, self._stick_radius
-        yaw = np.arctan2(obj[1], obj[0]) + s.yaw_offset
-        grasp_quat = orientation_quat(yaw, s.pitch, s.roll)
+        grasp_quat = orientation_quat(self.heading(obj), s.pitch, s.roll)
         contact, opened = self._contact, self._opened
         grasp = obj - _rotate(grasp_quat, self._offset)
         # Keep the tip clear of the plate, whose height the resting object tells.
@@ -157,6 +156,10 @@ class ScriptedExpert:
         action[layout.QUAT] = self._turn(quat, grasp_quat, 1.5 * LOOKAHEAD)
         action[layout.OPENING] = min(OPENING_RANGE[1], max(OPENING_RANGE[0], target_opening))  # np.clip
         return action
+
+    def heading(self, obj: np.ndarray) -> float:
+        """The sticks' yaw at the grasp (rad): the bearing of the object from the base, turned by the style."""
+        return np.arctan2(obj[1], obj[0]) + self.style.yaw_offset
 
     @staticmethod
     def _turn(current: np.ndarray, target: np.ndarray, max_angle: float) -> np.ndarray:
