@@ -717,6 +717,8 @@ def main() -> None:
         phases = demo_phases(args.data, demos, args.task)
         result["demo_phase_fractions"] = {p: float(np.mean(phases == i)) for i, p in enumerate(PHASES)}
         net = fit(demos.states, demos.actions, phases=phases)
+        if args.save:
+            torch.save(net.state_dict(), args.save)
         env = ChopsticksEnv(args.task, placement="random", **env_kw)
         seeds = range(VALIDATION_START_SEED, VALIDATION_START_SEED + args.episodes)
         result["validation"] = summarise_bools(
