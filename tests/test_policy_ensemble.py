@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -22,6 +23,10 @@ from lerobot_chopsticks.policies.bc_knn_ensemble.modeling_bc_knn_ensemble import
     BCKnnEnsemblePolicy,
 )
 from lerobot_chopsticks.policies.common.knn import pose_features
+from lerobot_chopsticks.policies.knn.configuration_knn import KnnConfig
+from lerobot_chopsticks.policies.knn.modeling_knn import KnnPolicy
+from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import NoiseBCConfig
+from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import NoiseBCPolicy
 
 FEATURES = {
     "input_features": {OBS_STATE: PolicyFeature(FeatureType.STATE, (11,))},
@@ -132,6 +137,44 @@ def test_reports_per_episode_how_often_it_used_knn(trained, dataset, caplog):
         assert policy.episode_report() == []
     finally:
         policy.config.alpha = None
+
+
+def test_from_agents_gives_the_trained_ensemble_bit_for_bit(trained, dataset):
+    """A noise_bc and a knn agent with the ensemble's settings, trained as it was (same seed, data,
+    batches), combine into that ensemble: what the reproduction pipeline does instead of training
+    the ensemble's BC a second time."""
+    ensemble, pre, _ = trained
+    torch.manual_seed(0)
+    bc = make_policy(
+        NoiseBCConfig(device="cpu", frame="object", **asdict(ensemble.config.bc)), ds_meta=dataset.meta
+    )
+    train_one_epoch(bc, pre, dataset, batch_size=32, optimizer=torch.optim.Adam(bc.get_optim_params()))
+    knn = make_policy(
+        KnnConfig(device="cpu", frame="object", **asdict(ensemble.config.knn)), ds_meta=dataset.meta
+    )
+    train_one_epoch(knn, pre, dataset, batch_size=32)
+    assembled = BCKnnEnsemblePolicy.from_agents(ensemble.config, bc, knn)
+    assembled.prepare()
+    ensemble.prepare()
+    expected = ensemble.state_dict()
+    assert assembled.state_dict().keys() == expected.keys()
+    for key, value in assembled.state_dict().items():
+        assert torch.equal(value, expected[key]), key
+    assert assembled.config.input_features == bc.config.input_features
+
+
+def test_from_agents_needs_a_config_that_describes_both_agents():
+    bc = NoiseBCPolicy(
+        NoiseBCConfig(device="cpu", frame="robot", **asdict(EnsembleBCSettings(noise_eta=0.2)), **FEATURES)
+    )
+    knn = KnnPolicy(KnnConfig(device="cpu", frame="object", **asdict(EnsembleKnnSettings(k=3)), **FEATURES))
+    with pytest.raises(ValueError, match=r"^the ensemble's config does not describe its agents: ") as error:
+        BCKnnEnsemblePolicy.from_agents(BCKnnEnsembleConfig(device="cpu"), bc, knn)
+    assert str(error.value).split(": ", 1)[1].split("; ") == [
+        "bc.noise_eta: 0.1, the agent's 0.2",
+        "knn.k: 5, the agent's 3",
+        "frame: 'object', the noise_bc agent's 'robot'",
+    ]
 
 
 @pytest.mark.parametrize(

@@ -110,6 +110,33 @@ def test_lerobot_train_writes_checkpoints_with_the_whole_index(dataset, checkpoi
 
 
 @pytest.mark.slow
+def test_the_ensembles_training_gives_what_its_two_agents_combine_into(checkpoints):
+    """lerobot-train of ensemble.json trains bc_objc_noise.json's BC bit for bit (same config and
+    seed) and indexes knn_objc.json's frames: so the pipeline assembles the Ensemble row from those."""
+    import draccus
+    import torch
+    from lerobot.configs import PreTrainedConfig
+
+    from lerobot_chopsticks.policies.bc_knn_ensemble.modeling_bc_knn_ensemble import BCKnnEnsemblePolicy
+    from lerobot_chopsticks.policies.knn.modeling_knn import KnnPolicy
+    from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import NoiseBCPolicy
+
+    config = draccus.decode(
+        PreTrainedConfig, json.loads((CONFIGS_DIR / "ensemble.json").read_text())["policy"]
+    )
+    assembled = BCKnnEnsemblePolicy.from_agents(
+        config,
+        NoiseBCPolicy.from_pretrained(checkpoints["bc_objc_noise"]),
+        KnnPolicy.from_pretrained(checkpoints["knn_objc"]),
+    )
+    assembled.prepare()
+    trained = load_file(checkpoints["ensemble"] / "model.safetensors")
+    assert assembled.state_dict().keys() == trained.keys()
+    for key, value in assembled.state_dict().items():
+        assert torch.equal(value, trained[key]), key
+
+
+@pytest.mark.slow
 def test_lerobot_eval_runs_the_checkpoints_in_the_chopsticks_env(checkpoints, tmp_path):
     pytest.importorskip("lerobot_chopsticks.envs.configuration_chopsticks")
     runs = [

@@ -1,6 +1,11 @@
 """The reproduction pipeline end to end at a tiny size, and its resumption."""
 
 import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -48,6 +53,49 @@ def test_a_resumed_run_skips_finished_stages(tiny_run):
     assert rerun == ["eval__bc_objc__ball14.json", "report.json"]
 
 
+@pytest.mark.slow
+def test_the_ensemble_is_its_two_agents_and_lerobot_eval_runs_it(tiny_run, tmp_path):
+    """The Ensemble row is assembled from bc_objc_noise's network and knn_objc's index, into a
+    checkpoint like lerobot-train's, which lerobot-eval loads."""
+    import torch
+    from safetensors.torch import load_file
+
+    from lerobot_chopsticks.reproduce.pipeline import pretrained_path
+
+    for obj in OBJECTS:
+        path = pretrained_path(tiny_run, "ensemble", obj)
+        ensemble = load_file(path / "model.safetensors")
+        bc = load_file(pretrained_path(tiny_run, "bc_objc_noise", obj) / "model.safetensors")
+        knn = load_file(pretrained_path(tiny_run, "knn_objc", obj) / "model.safetensors")
+        knn.pop("train_anchor")
+        assert ensemble.keys() == bc.keys() | knn.keys() | {"calibrated_alpha"}
+        for key, value in (bc | knn).items():
+            assert torch.equal(ensemble[key], value), (obj, key)
+        alpha = json.loads((tiny_run / "stages" / f"train__ensemble__{obj}.json").read_text())["alpha"]
+        assert math.isfinite(alpha) and ensemble["calibrated_alpha"].item() == alpha
+        bc_path = pretrained_path(tiny_run, "bc_objc_noise", obj)
+        for name in ("policy_preprocessor.json", "policy_postprocessor.json"):
+            assert (path / name).read_text() == (bc_path / name).read_text()
+        assert json.loads((path / "config.json").read_text())["type"] == "bc_knn_ensemble"
+    eval_args = [
+        f"--policy.path={pretrained_path(tiny_run, 'ensemble', 'cube')}",
+        "--env.type=chopsticks",
+        "--env.episode_length=15",
+        "--eval.n_episodes=1",
+        "--eval.batch_size=1",
+        f"--output_dir={tmp_path}",
+    ]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    result = subprocess.run(
+        [str(Path(sys.executable).with_name("lerobot-eval")), *eval_args],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
+    assert result.returncode == 0, result.stderr[-4000:]
+    assert json.loads((tmp_path / "eval_info.json").read_text())["overall"]["n_episodes"] == 1
+
+
 def test_scale_defaults_to_the_papers(capsys):
     from lerobot_chopsticks.cli import parse_config
     from lerobot_chopsticks.reproduce.pipeline import SCALES, ReproduceConfig
@@ -92,3 +140,19 @@ def test_unfinished_jobs_start_from_cleared_outputs_and_finished_ones_are_skippe
     assert leftovers["done"].is_dir() and not leftovers["todo"].exists()
     assert json.loads(stages.record("job:done").read_text())["seconds"] == 1.0
     assert stages.done("job:todo")
+
+
+def test_a_job_waits_for_the_stages_it_comes_after(tmp_path):
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from lerobot_chopsticks.reproduce.jobs import Job, Stages, run_jobs
+
+    stages = Stages(tmp_path)
+    # Listed first, but os.mkdir of a/b fails unless job "a" has made a/ already.
+    jobs = [Job("b", os.mkdir, (tmp_path / "a" / "b",), after=("a",)), Job("a", os.mkdir, (tmp_path / "a",))]
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        run_jobs(pool, stages, jobs, "test")
+        assert (tmp_path / "a" / "b").is_dir() and stages.done("a") and stages.done("b")
+        with pytest.raises(RuntimeError, match=r"jobs wait on stages that never finish: \['c'\]"):
+            run_jobs(pool, stages, [Job("c", dict, after=("never",))], "test")

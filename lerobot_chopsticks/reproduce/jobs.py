@@ -13,7 +13,7 @@ import shutil
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,12 +56,14 @@ class Stages:
 
 @dataclass(frozen=True)
 class Job:
-    """A stage run in a worker process: ``fn(*args)``, its ``outputs`` cleared before it starts."""
+    """A stage run in a worker process: ``fn(*args)``, its ``outputs`` cleared before it starts,
+    once the stages named in ``after`` are done."""
 
     name: str
     fn: Callable[..., dict | None]
     args: tuple = ()
     outputs: tuple[Path, ...] = ()
+    after: tuple[str, ...] = ()
 
 
 def _init_worker() -> None:
@@ -97,21 +99,32 @@ def _timed(fn: Callable, *args) -> tuple[float, dict | None]:
 def run_jobs(pool: ProcessPoolExecutor, stages: Stages, jobs: list[Job], desc: str) -> None:
     """Run the ``jobs`` not done yet on ``pool``, with a progress bar.
 
-    A job's record is written here, once its result is back: a job that dies leaves none.
+    A job is queued as soon as its ``after`` stages are done, those ready together in list order:
+    one pool runs stages that depend on each other without idling at a barrier between them. A
+    job's record is written here, once its result is back: a job that dies leaves none.
     """
     from tqdm import tqdm
 
-    todo = [job for job in jobs if not stages.done(job.name)]
-    for job in todo:
-        _clear(job.outputs)
-    with tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="job", file=sys.stdout) as bar:
-        started = {pool.submit(_timed, job.fn, *job.args): job.name for job in todo}
-        for future in as_completed(started):
-            name = started[future]
-            seconds, result = future.result()
-            stages.finish(name, seconds, **(result or {}))
-            bar.set_postfix_str(name)
-            bar.update(1)
+    waiting = [job for job in jobs if not stages.done(job.name)]
+    running: dict[Future, str] = {}
+    with tqdm(
+        total=len(jobs), initial=len(jobs) - len(waiting), desc=desc, unit="job", file=sys.stdout
+    ) as bar:
+        while waiting or running:
+            ready = [job for job in waiting if all(stages.done(name) for name in job.after)]
+            for job in ready:
+                waiting.remove(job)
+                _clear(job.outputs)
+                running[pool.submit(_timed, job.fn, *job.args)] = job.name
+            if not running:
+                raise RuntimeError(f"jobs wait on stages that never finish: {[job.name for job in waiting]}")
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in finished:
+                name = running.pop(future)
+                seconds, result = future.result()
+                stages.finish(name, seconds, **(result or {}))
+                bar.set_postfix_str(name)
+                bar.update(1)
 
 
 @contextmanager

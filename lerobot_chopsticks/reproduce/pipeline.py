@@ -4,11 +4,17 @@ Stages, each resumable (a finished stage leaves ``DIR/stages/<name>.json`` and i
 the command runs again; an unfinished one is redone from scratch: :mod:`.jobs`):
 
 1. ``collect:<object>``        expert demonstrations (``lerobot-chopsticks collect``), one dataset per object
-2. ``train:<agent>:<object>``  the six agents of Table I (``lerobot-train --config_path=configs/<agent>.json``)
+2. ``train:<agent>:<object>``  the six agents of Table I (``lerobot-train --config_path=configs/<agent>.json``);
+                               the Ensemble is assembled from the object's bc_objc_noise and knn_objc
+                               agents (``configs/ensemble.json``'s policy; lerobot-train of it would
+                               train the same BC a second time)
 3. ``eval:<row>:<object>``     grid trials per row and object (LeRobot's ``eval_policy``), Replay included;
                                100 at full scale: four passes over the 25 cells
-4. ``report``                  table_1.md/json, heatmaps.png, covariate_shift.png/json
-5. ``noise_gym``               noise injection on the paper's MuJoCo tasks, CS285 experts (noise_gym.json/png)
+4. ``noise_gym``               noise injection on the paper's MuJoCo tasks, CS285 experts (noise_gym.json/png)
+5. ``report``                  table_1.md/json, heatmaps.png, covariate_shift.png/json
+
+Stages 2-4 share one pool of worker processes, each job queued as soon as the stages it reads
+are done (noise_gym, which reads none, first): no core idles at a barrier between stages.
 """
 
 from __future__ import annotations
@@ -28,6 +34,8 @@ from lerobot_chopsticks.reproduce.report import AGENTS, OBJECTS, ROWS
 
 # The agents' lerobot-train configs, package data (in a checkout also at the root: configs/ links here).
 CONFIGS_DIR = Path(str(resources.files("lerobot_chopsticks") / "configs"))
+# The agents the ensemble combines (paper Sec. II-C): BC+ObjC+Noise near the data, else k-NN+ObjC.
+ENSEMBLE_AGENTS = ("bc_objc_noise", "knn_objc")
 
 
 @dataclass(frozen=True)
@@ -169,6 +177,35 @@ def run_lerobot_train(args: list[str], log: Path, checkpoint: Path) -> dict:
     return {"command": "lerobot-train " + " ".join(args)}
 
 
+def assemble_ensemble(out: Path, obj: str, configs: Path) -> dict:
+    """The Ensemble row of ``obj``: ``ensemble.json``'s policy over the finished bc_objc_noise and
+    knn_objc agents of ``obj``, saved as lerobot-train saves a checkpoint (lerobot-eval loads it).
+
+    The paper's ensemble combines those two agents; lerobot-train of ensemble.json would train
+    the same BC network bit for bit (same config, seed and data) and index the same frames.
+    """
+    import draccus
+    from lerobot.configs import PreTrainedConfig
+    from lerobot.policies import make_pre_post_processors
+
+    from lerobot_chopsticks.policies.bc_knn_ensemble.modeling_bc_knn_ensemble import BCKnnEnsemblePolicy
+    from lerobot_chopsticks.policies.knn.modeling_knn import KnnPolicy
+    from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import NoiseBCPolicy
+
+    config_path = configs / "ensemble.json"
+    bc_path, knn_path = (pretrained_path(out, agent, obj) for agent in ENSEMBLE_AGENTS)
+    target = pretrained_path(out, "ensemble", obj)
+    with output_to(out / "logs" / f"train_ensemble_{obj}.log"):
+        print(f"the ensemble of {config_path}: BC {bc_path}, k-NN {knn_path}", flush=True)
+        config = draccus.decode(PreTrainedConfig, json.loads(config_path.read_text())["policy"])
+        bc, knn = NoiseBCPolicy.from_pretrained(bc_path), KnnPolicy.from_pretrained(knn_path)
+        ensemble = BCKnnEnsemblePolicy.from_agents(config, bc, knn)
+        ensemble.save_pretrained(target)  # calibrates alpha
+        for processor in make_pre_post_processors(ensemble.config):
+            processor.save_pretrained(target)
+    return {"config": str(config_path), "bc": str(bc_path), "knn": str(knn_path), "alpha": ensemble.alpha}
+
+
 def evaluate(out: Path, row: str, obj: str, scale: Scale) -> dict:
     """Evaluate one row on one object; writes eval/<row>/<obj>.json and the visited states (.npy)."""
     from lerobot_chopsticks.reproduce.evaluate import evaluate_policy, replay_demonstrations
@@ -216,7 +253,8 @@ def report(out: Path) -> str:
 def noise_gym(out: Path, scale: Scale) -> dict:
     from lerobot_chopsticks.noise_gym import PRESETS, run_noise_experiment
 
-    result = run_noise_experiment(out / "noise_gym", **PRESETS[scale.noise_gym])
+    with output_to(out / "logs" / "noise_gym.log"):
+        result = run_noise_experiment(out / "noise_gym", **PRESETS[scale.noise_gym])
     return {"tasks": sorted(result["tasks"])}
 
 
@@ -234,20 +272,41 @@ def run(cfg: ReproduceConfig) -> int:
             f"collect:{obj}", lambda obj=obj: collect(out, obj, scale, cfg.workers), [dataset_dir(out, obj)]
         )
 
+    # One pool for everything after the collection; a job starts once what it reads is done.
+    # noise_gym, the longest job and independent of the rest, goes first.
+    noise_jobs = (
+        [] if cfg.skip_noise_gym else [Job("noise_gym", noise_gym, (out, scale), (out / "noise_gym",))]
+    )
     train_jobs = [  # an interrupted training restarts from scratch
         Job(f"train:{a}:{o}", train, (out, a, o, scale, cfg.configs), (policy_dir(out, a, o),))
         for a in AGENTS
+        if a != "ensemble"
         for o in OBJECTS
     ]
-    eval_jobs = [Job(f"eval:{row}:{o}", evaluate, (out, row, o, scale)) for row, _ in ROWS for o in OBJECTS]
+    ensemble_jobs = [
+        Job(
+            f"train:ensemble:{o}",
+            assemble_ensemble,
+            (out, o, cfg.configs),
+            (policy_dir(out, "ensemble", o),),
+            tuple(f"train:{a}:{o}" for a in ENSEMBLE_AGENTS),
+        )
+        for o in OBJECTS
+    ]
+    eval_jobs = [
+        Job(
+            f"eval:{row}:{o}",
+            evaluate,
+            (out, row, o, scale),
+            after=(f"train:{row}:{o}",) if row in AGENTS else (),
+        )
+        for row, _ in ROWS
+        for o in OBJECTS
+    ]
     with worker_pool(cfg.workers) as pool:
-        run_jobs(pool, stages, train_jobs, "train")
-        run_jobs(pool, stages, eval_jobs, "evaluate")
+        run_jobs(pool, stages, noise_jobs + train_jobs + ensemble_jobs + eval_jobs, "train, evaluate")
 
     stages.run("report", lambda: {"table": report(out)})
-    if not cfg.skip_noise_gym:
-        stages.run("noise_gym", lambda: noise_gym(out, scale), [out / "noise_gym"])
-
     print(
         f"\nTable I (success %, simulation / paper), {cfg.scale} scale, {time.perf_counter() - start:.0f} s:\n"
     )

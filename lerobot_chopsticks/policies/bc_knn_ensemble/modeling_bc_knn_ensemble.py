@@ -4,7 +4,8 @@ Its BC part is ``noise_bc``'s network, loss and noise injection, its k-NN part `
 features and vote: both from the common core (``policies/common/``), which the two policies use too. One ``lerobot-train`` run builds it: every step trains the
 BC network on the batch (with noise) and indexes the batch's frames it has not seen (so the run
 needs at least one epoch); before every checkpoint the index is finalised and ``alpha`` calibrated
-on it (unless fixed).
+on it (unless fixed). :meth:`BCKnnEnsemblePolicy.from_agents` builds the same policy from a trained
+``noise_bc`` and a ``knn`` agent instead (what the reproduction pipeline does).
 
 At inference it counts, per episode and environment, the steps on which it followed the k-NN and
 how often it switched from BC to k-NN: :meth:`BCKnnEnsemblePolicy.episode_report` gives the counts
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +36,7 @@ from lerobot_chopsticks.policies.common.knn import (
     StateHistory,
     pose_features,
 )
+from lerobot_chopsticks.policies.common.settings import BCSettings, KnnSettings
 from lerobot_chopsticks.policies.common.stats import frame_state_stats
 
 logger = logging.getLogger(__name__)
@@ -63,6 +66,41 @@ class BCKnnEnsemblePolicy(PreTrainedPolicy):
         self._used_knn: np.ndarray | None = None
         if dataset_meta is not None:
             self.network.set_state_stats(frame_state_stats(dataset_meta, config.frame))
+
+    @classmethod
+    def from_agents(
+        cls, config: BCKnnEnsembleConfig, bc: PreTrainedPolicy, knn: PreTrainedPolicy
+    ) -> BCKnnEnsemblePolicy:
+        """The ensemble of a trained ``noise_bc`` agent and a ``knn`` one: copies of ``bc``'s network
+        and ``knn``'s index, the features ``bc``'s, ``alpha`` calibrated as after lerobot-train.
+
+        ``config`` must describe both agents (frame, BC and k-NN settings): then this is the policy
+        that ``lerobot-train`` of ``config`` makes with the seed and data of ``bc`` (the same BC
+        training and frames), without training the BC a second time.
+        """
+        wrong = [
+            f"{part}.{f.name}: {getattr(ours, f.name)!r}, the agent's {getattr(agent.config, f.name)!r}"
+            for part, ours, agent, settings in (
+                ("bc", config.bc, bc, BCSettings),
+                ("knn", config.knn, knn, KnnSettings),
+            )
+            for f in fields(settings)
+            if getattr(ours, f.name) != getattr(agent.config, f.name)
+        ] + [
+            f"frame: {config.frame!r}, the {agent.name} agent's {agent.config.frame!r}"
+            for agent in (bc, knn)
+            if agent.config.frame != config.frame
+        ]
+        if wrong:
+            raise ValueError("the ensemble's config does not describe its agents: " + "; ".join(wrong))
+        config = replace(
+            config, input_features=bc.config.input_features, output_features=bc.config.output_features
+        )
+        ensemble = cls(config)
+        ensemble.network.load_state_dict(bc.network.state_dict())
+        knn.index.finalize()
+        ensemble.index.load_state_dict(knn.index.state_dict())
+        return ensemble
 
     def get_optim_params(self) -> Any:
         return self.network.parameters()
