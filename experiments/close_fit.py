@@ -16,7 +16,6 @@ episode the phases' lengths and the close-onset features of ``grasp_failures.py`
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import bc_study
@@ -132,10 +131,7 @@ def main() -> None:
         if not args.privileged:
             p.error("--rollouts is for a privileged network (bc_study.py rollouts evaluates the others)")
         result["rollouts"] = privileged_rollouts(net, args.rollouts)
-    print(json.dumps(result, indent=1, default=float))
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(result, indent=1, default=float))
+    bc_study.report(result, args.out)
 
 
 if __name__ == "__main__":

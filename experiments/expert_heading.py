@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+from bc_study import report
 
 from lerobot_chopsticks.layout import OBJECT
 from lerobot_chopsticks.sim.env import ChopsticksEnv
@@ -60,10 +60,7 @@ def main() -> None:
         },
         "by_heading": bins,
     }
-    print(json.dumps(result, indent=1))
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(result, indent=1))
+    report(result, args.out)
 
 
 if __name__ == "__main__":
