@@ -367,21 +367,25 @@ class PhaseBC(BCNetwork):
         return self.pose_from_output(state, self.mlp(x))
 
 
-def privileged_rollout(env, net: PhaseBC, frame: str, task: str, seed: int) -> bool:
+def privileged_rollout(env, net: PhaseBC, frame: str, task: str, seed: int) -> Episode:
     """An episode of the privileged agent, the mean-style expert in shadow telling it the phase."""
     from lerobot_chopsticks.sim.expert import ScriptedExpert
 
     expert = ScriptedExpert(task, seed=None)
     obs, _ = env.reset(seed=seed)
-    while True:
+    states, labels, phases = [], [], []
+    done, info = False, {}
+    while not done:
         state = obs["agent_pos"]
-        expert.act(state)
+        labels.append(expert.act(state))
+        states.append(state)
+        phases.append(expert.phase)
         with torch.no_grad():
             s, _ = to_frame(state[None], None, frame)
             out = from_frame(net(s, torch.tensor([PHASES.index(expert.phase)])), state[None], frame)
         obs, _, terminated, truncated, info = env.step(out.numpy()[0].astype(np.float64))
-        if terminated or truncated:
-            return bool(info["is_success"])
+        done = terminated or truncated
+    return Episode(seed, bool(info["is_success"]), len(states), np.array(states), np.array(labels), phases)
 
 
 # ----------------------------------------------------------------------------- takeover
@@ -722,7 +726,7 @@ def main() -> None:
         env = ChopsticksEnv(args.task, placement="random", **env_kw)
         seeds = range(VALIDATION_START_SEED, VALIDATION_START_SEED + args.episodes)
         result["validation"] = summarise_bools(
-            [privileged_rollout(env, net, args.frame, args.task, s) for s in seeds]
+            [privileged_rollout(env, net, args.frame, args.task, s).success for s in seeds]
         )
     elif args.mode == "shadow-labels":
         result["shadow_label_gaps"] = shadow_label_gaps(demos, args.task, args.episodes, args.labeller)

@@ -70,32 +70,18 @@ def fit_along_demos(net, privileged: bool, demos: bc_study.Demos, phases: np.nda
 
 def privileged_rollouts(net, episodes: int) -> list[dict]:
     from lerobot_chopsticks.sim.env import ChopsticksEnv
-    from lerobot_chopsticks.sim.expert import ScriptedExpert
 
     env = ChopsticksEnv("cube", placement="random")
-    opened = ScriptedExpert("cube")._opened
+    opened = bc_study.make_labeller("cube")._opened
     rows = []
     for seed in range(bc_study.VALIDATION_START_SEED, bc_study.VALIDATION_START_SEED + episodes):
-        expert = ScriptedExpert("cube", seed=None)
-        obs, _ = env.reset(seed=seed)
-        states, phases, done, info = [], [], False, {}
-        while not done:
-            state = obs["agent_pos"]
-            expert.act(state)
-            states.append(state)
-            phases.append(expert.phase)
-            with torch.no_grad():
-                s, _ = bc_study.to_frame(state[None], None, "object")
-                out = net(s, torch.tensor([bc_study.PHASES.index(expert.phase)]))
-            action = bc_study.from_frame(out, state[None], "object").numpy()[0].astype(np.float64)
-            obs, _, terminated, truncated, info = env.step(action)
-            done = terminated or truncated
-        features = grasp_failures.close_onset_features(np.array(states), opened)
+        episode = bc_study.privileged_rollout(env, net, "object", "cube", seed)
+        features = grasp_failures.close_onset_features(episode.states, opened)
         rows.append(
             {
                 "seed": seed,
-                "success": bool(info["is_success"]),
-                "phase_steps": {p: phases.count(p) for p in bc_study.PHASES},
+                "success": episode.success,
+                "phase_steps": {p: episode.phases.count(p) for p in bc_study.PHASES},
                 "close_onset": None
                 if features is None
                 else dict(zip(grasp_failures.FEATURES, features, strict=True)),

@@ -5,7 +5,7 @@
 
 The collector keeps the successful episodes of seeds 0, 1, ... (``collect.py``), so the seeds below
 the dataset's largest that it does not hold are the expert's failures. For every seed the style
-(``Style.sample``) and the placement (``env.reset``) are drawn again, and the failure rate is
+(``expert.reset(seed)``) and the placement (``env.reset``) are drawn again, and the failure rate is
 reported by the heading of the sticks (bearing of the object plus the style's yaw offset, which is
 also the angle between the sticks and the cube's faces: the cube rests axis-aligned).
 """
@@ -22,7 +22,7 @@ from bc_study import report
 
 from lerobot_chopsticks.layout import OBJECT
 from lerobot_chopsticks.sim.env import ChopsticksEnv
-from lerobot_chopsticks.sim.expert import ScriptedExpert, Style
+from lerobot_chopsticks.sim.expert import ScriptedExpert
 
 HEADING_BINS_DEG = (0, 5, 10, 15, 20, 30)
 
@@ -41,7 +41,7 @@ def main() -> None:
     failed, heading = [], []
     for seed in range(max(kept) + 1):
         obs, _ = env.reset(seed=seed)
-        expert.style = Style.sample(np.random.default_rng(seed))  # what expert.reset(seed) draws
+        expert.reset(seed)  # the episode's style, as the collector draws it
         heading.append(np.degrees(expert.heading(obs["agent_pos"][OBJECT])))
         failed.append(seed not in kept)
     env.close()
