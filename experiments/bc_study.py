@@ -195,6 +195,30 @@ class Learner:
         return out.numpy().astype(np.float64)
 
 
+class MeanLearner:
+    """Several learners as one policy: the mean of their actions, its quaternion renormalised
+    (``rollouts --members N``: tells the members' shared error from each one's own)."""
+
+    def __init__(self, learners: list[Learner]):
+        self.learners = learners
+
+    def __call__(self, states: np.ndarray) -> np.ndarray:
+        out = np.mean([learner(states) for learner in self.learners], axis=0)
+        out[:, QUAT] /= np.linalg.norm(out[:, QUAT], axis=1, keepdims=True)
+        return out
+
+
+def as_policy(nets: list[BCNetwork], frame: str) -> Learner | MeanLearner:
+    learners = [Learner(net, frame) for net in nets]
+    return learners[0] if len(learners) == 1 else MeanLearner(learners)
+
+
+def load_net(path: Path, settings: BCSettings) -> BCNetwork:
+    net = BCNetwork(settings.hidden_dims, settings.residual_pose)
+    net.load_state_dict(torch.load(path))
+    return net.eval()
+
+
 @dataclass
 class Episode:
     seed: int
@@ -632,6 +656,9 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=10_000)
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--episodes", type=int, default=25, help="validation rollouts")
+    p.add_argument(
+        "--members", type=int, default=1, help="rollouts: average N networks (seeds SEED..SEED+N-1)"
+    )
     p.add_argument("--rounds", type=int, default=4, help="DAgger rounds")
     p.add_argument("--round-episodes", type=int, default=50, help="DAgger rollouts per round")
     p.add_argument("--aggregate-steps", type=int, default=None, help="dagger: first N steps per rollout")
@@ -656,7 +683,13 @@ def main() -> None:
     p.add_argument("--keyframe-window", type=int, default=10, help="rollouts: steps either side")
     p.add_argument("--noise-scale", choices=["std", "var", "unit"], default="std", help="sigma_hat")
     p.add_argument("--save", type=Path, default=None, help="save the (last) network's state_dict here")
-    p.add_argument("--load", type=Path, default=None, help="takeover: a network saved with --save")
+    p.add_argument(
+        "--load",
+        type=Path,
+        nargs="+",
+        default=None,
+        help="takeover, rollouts: networks saved with --save (several: their mean)",
+    )
     p.add_argument("--out", type=Path, default=None, help="JSON output")
     p.add_argument("--pos-noise", type=float, default=0.003, help="noisy-demos: m")
     p.add_argument("--open-noise", type=float, default=0.015, help="noisy-demos: rad")
@@ -683,7 +716,11 @@ def main() -> None:
     result: dict = {"args": {k: str(v) for k, v in vars(args).items()}, "settings": asdict(settings)}
 
     def fit(
-        states: np.ndarray, actions: np.ndarray, weights: np.ndarray | None = None, phases=None
+        states: np.ndarray,
+        actions: np.ndarray,
+        weights: np.ndarray | None = None,
+        phases=None,
+        seed: int = args.seed,
     ) -> BCNetwork:
         return train(
             states,
@@ -691,7 +728,7 @@ def main() -> None:
             settings,
             args.frame,
             args.steps,
-            seed=args.seed,
+            seed=seed,
             weights=weights,
             noise_scale=args.noise_scale,
             cosine=args.cosine,
@@ -737,11 +774,8 @@ def main() -> None:
     elif args.mode == "takeover":
         from lerobot_chopsticks.sim.env import ChopsticksEnv
 
-        net = BCNetwork(settings.hidden_dims, settings.residual_pose)
-        net.load_state_dict(torch.load(args.load))
-        net.eval()
         env = ChopsticksEnv(args.task, placement="random", **env_kw)
-        learner = Learner(net, args.frame)
+        learner = as_policy([load_net(path, settings) for path in args.load], args.frame)
         seeds = range(VALIDATION_START_SEED, VALIDATION_START_SEED + args.episodes)
         result["takeover"] = {
             when: summarise_bools([takeover(env, learner, args.task, s, when) for s in seeds])
@@ -755,11 +789,18 @@ def main() -> None:
         if args.keyframe_weight != 1.0:
             weights = keyframe_weights(demos, args.keyframe_window, args.keyframe_weight)
             result["keyframe_fraction"] = float(np.mean(weights > 1))
-        net = fit(demos.states, demos.actions, weights)
+        if args.load:
+            nets = [load_net(path, settings) for path in args.load]
+        else:
+            nets = [
+                fit(demos.states, demos.actions, weights, seed=args.seed + i) for i in range(args.members)
+            ]
         if args.save:
-            torch.save(net.state_dict(), args.save)
-        eps = evaluate(Learner(net, args.frame), args.task, args.episodes, **env_kw)
-        result["validation"] = summarise(eps)
+            for i, net in enumerate(nets):
+                path = args.save if len(nets) == 1 else args.save.with_name(f"{args.save.stem}_{i}.pt")
+                torch.save(net.state_dict(), path)
+        policy = as_policy(nets, args.frame)
+        result["validation"] = summarise(evaluate(policy, args.task, args.episodes, **env_kw))
     else:
         from lerobot_chopsticks.sim.env import ChopsticksEnv
 

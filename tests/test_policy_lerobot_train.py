@@ -18,6 +18,7 @@ from safetensors.torch import load_file
 
 pytest.importorskip("accelerate", reason="lerobot-train needs accelerate (lerobot[training])")
 
+import lerobot.policies  # noqa: F401  (registers LeRobot's own configs, act and diffusion, as lerobot-train does)
 from lerobot.configs.train import TrainPipelineConfig
 from policy_helpers import make_dataset
 
