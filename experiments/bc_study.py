@@ -32,6 +32,7 @@ import torch
 from lerobot.optim.schedulers import CosineDecayWithWarmupSchedulerConfig
 from scipy.spatial.transform import Rotation
 from torch import Tensor
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
 from lerobot_chopsticks.frames import action_from_object_frame, action_to_object_frame, state_to_object_frame
 from lerobot_chopsticks.layout import ACTION_DIM, OBJECT, OPENING, POS, QUAT, STATE_DIM
@@ -129,8 +130,12 @@ def train(
     grad_clip: float | None = None,
     epoch_sampling: bool = False,
     phases: np.ndarray | None = None,
+    ema: float | None = None,
 ) -> BCNetwork:
     """The project's BC network trained on (states, actions) with its own loss and noise.
+
+    With ``ema`` the network returned is the exponential moving average of the weights along
+    training (decay per step), which smooths the step-to-step drift of the constant learning rate.
 
     Batches are drawn with replacement, or with ``epoch_sampling`` as lerobot-train's
     EpisodeAwareSampler does: a new permutation each epoch, its last short batch kept. With
@@ -152,6 +157,7 @@ def train(
     gen = torch.Generator().manual_seed(seed)
     probs = None if weights is None else torch.as_tensor(weights / weights.sum(), dtype=torch.float64)
     epoch_batches = iter(())
+    averaged = None if ema is None else AveragedModel(net, multi_avg_fn=get_ema_multi_avg_fn(ema))
     net.train()
     for _ in range(steps):
         if epoch_sampling:
@@ -177,6 +183,10 @@ def train(
         opt.step()
         if schedule is not None:
             schedule.step()
+        if averaged is not None:
+            averaged.update_parameters(net)
+    if averaged is not None:
+        net.load_state_dict(averaged.module.state_dict())
     net.eval()
     return net
 
@@ -479,6 +489,26 @@ def face_aligned_expert(task: str):
     return FaceAlignedExpert(task)
 
 
+def scaled_style_expert(task: str, scale: float, face_aligned: bool = False):
+    """The scripted expert (or :func:`face_aligned_expert`) whose per-episode style is the mean
+    style plus ``scale`` times the drawn style's offset from it: 0 demonstrates one style, 1 the
+    collector's spread."""
+    from lerobot_chopsticks.sim.expert import ScriptedExpert, Style
+
+    base = type(face_aligned_expert(task)) if face_aligned else ScriptedExpert
+
+    class ScaledStyleExpert(base):
+        def reset(self, seed: int | None = None) -> None:
+            super().reset(seed)
+            mean, drawn = asdict(Style()), asdict(self.style)
+            scaled = {k: mean[k] + scale * (drawn[k] - mean[k]) for k in mean}
+            scaled["pause_steps"] = round(scaled["pause_steps"])
+            self.style = Style(**scaled)
+            self._above = np.array([0.0, 0.0, self.style.approach_height])
+
+    return ScaledStyleExpert(task)
+
+
 def noisy_demos(
     task: str,
     episodes: int,
@@ -487,19 +517,24 @@ def noisy_demos(
     rho: float,
     out: Path,
     face_aligned: bool = False,
+    style_scale: float = 1.0,
 ):
     """Expert demonstrations (seeded styles, random placements, seeds 0..) whose executed command
     carries OU noise. Two files from the same rollouts: ``out`` labels the states with the clean
     expert action (DART), ``out`` with ``_executed`` added with the executed one (a noisy human
     operator's recorded command). Failed episodes are dropped, as the collector drops them.
-    ``face_aligned``: :func:`face_aligned_expert` demonstrates."""
+    ``face_aligned``: :func:`face_aligned_expert` demonstrates; ``style_scale``: see
+    :func:`scaled_style_expert`."""
     from tqdm import tqdm
 
     from lerobot_chopsticks.sim.env import ChopsticksEnv
     from lerobot_chopsticks.sim.expert import ScriptedExpert
 
     env = ChopsticksEnv(task, placement="random")
-    expert = face_aligned_expert(task) if face_aligned else ScriptedExpert(task)
+    if style_scale == 1.0:
+        expert = face_aligned_expert(task) if face_aligned else ScriptedExpert(task)
+    else:
+        expert = scaled_style_expert(task, style_scale, face_aligned)
     noise = OUNoise(np.random.default_rng(12345), pos_std, open_std, rho)
     S, A, X, E = [], [], [], []
     seed, kept = 0, 0
@@ -666,6 +701,9 @@ def main() -> None:
     p.add_argument("--residual", action="store_true", help="BCSettings.residual_pose")
     p.add_argument("--opening-eta", type=float, default=None, help="BCSettings.opening_noise_eta")
     p.add_argument("--cosine", action="store_true", help="cosine-annealed learning rate to 0")
+    p.add_argument(
+        "--ema", type=float, default=None, help="exponential moving average of the weights (decay)"
+    )
     p.add_argument("--grad-clip", type=float, help="clip the gradient norm (lerobot-train: 10)")
     p.add_argument(
         "--relabel-demos", action="store_true", help="dagger: train on the labeller's labels of the demos"
@@ -696,6 +734,7 @@ def main() -> None:
     p.add_argument("--rho", type=float, default=0.95, help="noisy-demos: per-step correlation")
     p.add_argument("--npz", type=Path, default=None, help="noisy-demos: output file")
     p.add_argument("--face-aligned", action="store_true", help="noisy-demos: face_aligned_expert")
+    p.add_argument("--style-scale", type=float, default=1.0, help="noisy-demos: scaled_style_expert")
     args = p.parse_args()
     torch.set_num_threads(1)
     env_kw = {"model_error": 0.0, "actuation_noise": 0.0} if args.no_model_error else {}
@@ -705,7 +744,14 @@ def main() -> None:
         print(
             json.dumps(
                 noisy_demos(
-                    args.task, n, args.pos_noise, args.open_noise, args.rho, args.npz, args.face_aligned
+                    args.task,
+                    n,
+                    args.pos_noise,
+                    args.open_noise,
+                    args.rho,
+                    args.npz,
+                    args.face_aligned,
+                    args.style_scale,
                 )
             )
         )
@@ -732,6 +778,7 @@ def main() -> None:
             weights=weights,
             noise_scale=args.noise_scale,
             cosine=args.cosine,
+            ema=args.ema,
             grad_clip=args.grad_clip,
             epoch_sampling=args.epoch_sampling,
             phases=phases,
