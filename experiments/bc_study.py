@@ -49,7 +49,16 @@ from lerobot_chopsticks.reproduce.report import wilson
 VALIDATION_START_SEED = 200_000
 DAGGER_START_SEED = 300_000
 DEPTH_TOLERANCE = 0.003  # m: the depth labeller lifts only with the tip this close above the grasp
-LABELLERS = ("shadow", "state", "settle", "ramp", "depth", "geometric")  # make_labeller's kinds
+LABELLERS = (
+    "shadow",
+    "state",
+    "settle",
+    "ramp",
+    "depth",
+    "geometric",
+    "matched",
+    "styled",
+)  # make_labeller's kinds
 
 
 @dataclass
@@ -239,12 +248,14 @@ class Episode:
     phases: list[str] = field(repr=False)
 
 
-def make_labeller(task: str, kind: str = "shadow"):
+def make_labeller(task: str, kind: str = "shadow", seed: int | None = None):
     """DAgger's labeller: the mean-style expert run in shadow (``shadow``: its phase and counters
-    follow the trajectory), as a function of the state alone (``state``, ``ramp``), or with only its
-    closing count (``settle``, ``depth``, ``geometric``)."""
+    follow the trajectory), as a function of the state alone (``state``, ``ramp``), with only its
+    closing count (``settle``, ``depth``, ``geometric``), in shadow with the style that the state's
+    orientation shows (``matched``), or in shadow with the style drawn from ``seed`` (``styled``, as a
+    demonstration of that seed's)."""
     from lerobot_chopsticks.layout import orientation_quat
-    from lerobot_chopsticks.sim.expert import SETTLE_STEPS, ScriptedExpert, Style
+    from lerobot_chopsticks.sim.expert import SETTLE_STEPS, STYLE_RANGES, ScriptedExpert, Style
     from lerobot_chopsticks.sim.expert import _rotate as rotate
     from lerobot_chopsticks.sim.scene import plate_of
 
@@ -305,14 +316,33 @@ def make_labeller(task: str, kind: str = "shadow"):
                 state[OPENING] = self._opened - 0.02  # the rule's bound, which it does not pass
             return super().act(state)
 
+    class MatchedLabeller(ScriptedExpert):
+        """The shadow expert whose style's heading offset, pitch and roll are, at every call, those of
+        the state's orientation clipped to the styles' ranges: it keeps an orientation a styled
+        demonstrator could hold, as the demonstrations do, and turns back only from one outside them."""
+
+        def act(self, state: np.ndarray) -> np.ndarray:
+            yaw, pitch, roll = Rotation.from_quat(state[QUAT], scalar_first=True).as_euler("ZYX")
+            offset = np.angle(np.exp(1j * (yaw - np.arctan2(state[OBJECT][1], state[OBJECT][0]))))
+            self.style = replace(
+                self.style,
+                yaw_offset=float(np.clip(offset, *STYLE_RANGES["yaw_offset"])),
+                pitch=float(np.clip(pitch, *STYLE_RANGES["pitch"])),
+                roll=float(np.clip(roll, *STYLE_RANGES["roll"])),
+            )
+            return super().act(state)
+
     labellers = {
         "geometric": GeometricLabeller,
+        "matched": MatchedLabeller,
         "shadow": ScriptedExpert,
         "state": StateLabeller,
         "settle": SettleLabeller,
         "ramp": RampLabeller,
         "depth": DepthLabeller,
     }
+    if kind == "styled":
+        return ScriptedExpert(task, seed=seed)
     return labellers[kind](task, seed=None)
 
 
@@ -320,8 +350,9 @@ def rollout(
     env, policy, task: str, seed: int, beta: float = 0.0, rng=None, labeller: str = "shadow"
 ) -> Episode:
     """One episode of ``policy`` (or, with probability ``beta`` per step, the expert; ``policy=None``:
-    the labeller drives) with DAgger's labeller (``make_labeller``) labelling every visited state."""
-    expert = make_labeller(task, labeller)
+    the labeller drives) with DAgger's labeller (``make_labeller``, styled by ``seed``) labelling
+    every visited state."""
+    expert = make_labeller(task, labeller, seed)
     obs, _ = env.reset(seed=seed)
     states, labels, phases = [], [], []
     done, info, n = False, {}, 0

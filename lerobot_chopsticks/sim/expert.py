@@ -33,6 +33,14 @@ TOP_GAP = 0.006  # m, between the object and the open top stick
 SQUEEZE = 0.06  # rad: closing target below the contact angle, which sets the grip force
 SETTLE_STEPS = 15  # steps of closing before lifting
 _LIFT = np.array([0.0, 0.0, LIFT_HEIGHT + 0.03])  # lift target above the grasp pose
+# The range of each continuous style field that ``Style.sample`` draws uniformly from.
+STYLE_RANGES = {
+    "speed": (0.06, 0.11),
+    "yaw_offset": (-0.25, 0.25),
+    "pitch": (0.55, 0.75),
+    "roll": (0.05, 0.25),
+    "approach_height": (0.03, 0.05),
+}
 
 
 @dataclass(frozen=True)
@@ -48,14 +56,8 @@ class Style:
 
     @classmethod
     def sample(cls, rng: np.random.Generator) -> Style:
-        return cls(
-            speed=rng.uniform(0.06, 0.11),
-            yaw_offset=rng.uniform(-0.25, 0.25),
-            pitch=rng.uniform(0.55, 0.75),
-            roll=rng.uniform(0.05, 0.25),
-            approach_height=rng.uniform(0.03, 0.05),
-            pause_steps=int(rng.integers(0, 40)) if rng.random() < 0.5 else 0,
-        )
+        drawn = {name: rng.uniform(*bounds) for name, bounds in STYLE_RANGES.items()}  # in this order
+        return cls(**drawn, pause_steps=int(rng.integers(0, 40)) if rng.random() < 0.5 else 0)
 
 
 def _distance_to_segment(point: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
