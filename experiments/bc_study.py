@@ -49,16 +49,8 @@ from lerobot_chopsticks.reproduce.report import wilson
 VALIDATION_START_SEED = 200_000
 DAGGER_START_SEED = 300_000
 DEPTH_TOLERANCE = 0.003  # m: the depth labeller lifts only with the tip this close above the grasp
-LABELLERS = (
-    "shadow",
-    "state",
-    "settle",
-    "ramp",
-    "depth",
-    "geometric",
-    "matched",
-    "styled",
-)  # make_labeller's kinds
+# make_labeller's kinds
+LABELLERS = ("shadow", "state", "settle", "ramp", "depth", "geometric", "matched", "styled")
 
 
 @dataclass

@@ -28,7 +28,6 @@ import numpy as np
 import torch
 
 from lerobot_chopsticks.layout import OBJECT, OPENING, POS, QUAT
-from lerobot_chopsticks.policies.common.bc import BCNetwork
 
 FEATURES = ("object_dip_mm", "rel_x_mm", "rel_y_mm", "rel_z_mm", "tip_dz_next_10_mm")
 
@@ -137,9 +136,7 @@ def main() -> None:
             epoch_sampling=True,
         )
     else:  # e.g. a DAgger round's network (bc_study.py dagger --save)
-        net = BCNetwork(settings.hidden_dims, settings.residual_pose)
-        net.load_state_dict(torch.load(args.load))
-        net.eval()
+        net = bc_study.load_net(args.load, settings)
     learner = bc_study.Learner(net, "object")
     episodes = bc_study.evaluate(learner, args.task, args.episodes, labeller="settle")
     opened = bc_study.make_labeller(args.task, "settle")._opened
