@@ -55,6 +55,9 @@ def close_onset_features(states: np.ndarray, opened: float) -> list[float] | Non
 
 
 def summarise_features(rows: list[list[float]]) -> dict:
+    """Median and 10-90 % range of each feature; just the count for a group with no rows (a tiny run)."""
+    if not rows:
+        return {"n": 0}
     v = np.array(rows)
     return {
         "n": len(rows),
