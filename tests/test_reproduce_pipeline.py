@@ -96,6 +96,48 @@ def test_the_ensemble_is_its_two_agents_and_lerobot_eval_runs_it(tiny_run, tmp_p
     assert json.loads((tmp_path / "eval_info.json").read_text())["overall"]["n_episodes"] == 1
 
 
+@pytest.mark.slow
+def test_lerobot_policies_added_to_a_finished_run_are_trained_evaluated_and_reported_beside(tiny_run):
+    import matplotlib.pyplot as plt
+
+    before = {p.name: p.stat().st_mtime_ns for p in (tiny_run / "stages").glob("*.json")}
+    args = ["reproduce", "--scale=tiny", f"--output_dir={tiny_run}", "--workers=1", "--skip_noise_gym=true"]
+    assert main([*args, "--extra_agents=[act,diffusion]"]) == 0
+    after = {p.name: p.stat().st_mtime_ns for p in (tiny_run / "stages").glob("*.json")}
+    rerun = sorted(name for name in after if after[name] != before.get(name))
+    new = [f"{s}__{a}__{o}.json" for s in ("eval", "train") for a in ("act", "diffusion") for o in OBJECTS]
+    assert rerun == sorted([*new, "report.json"])
+    train = json.loads((tiny_run / "stages" / "train__act__cube.json").read_text())["command"]
+    assert "act.json" in train and "--steps=2" in train
+    beside = json.loads((tiny_run / "table_1.json").read_text())["lerobot_policies"]["first_pass"]
+    assert [r["agent"] for r in beside] == ["act", "diffusion"]
+    assert "| ACT |" in (tiny_run / "table_1.md").read_text()
+    assert set(json.loads((tiny_run / "covariate_shift.json").read_text())) >= {"act", "diffusion"}
+    # Two more rows of maps, 2 inches each at 110 dpi.
+    assert plt.imread(tiny_run / "heatmaps.png").shape[0] == 110 * 2 * (len(ROWS) + 2)
+    # Left out again, the report is of Table I's rows alone.
+    assert main(args) == 0
+    assert json.loads((tiny_run / "table_1.json").read_text())["lerobot_policies"] == {}
+
+
+def test_extra_agents_are_lerobot_policies_trained_for_their_configs_steps_at_full_scale(tmp_path, capsys):
+    from lerobot_chopsticks.cli import parse_config
+    from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, SCALES, ReproduceConfig, train_args
+
+    cfg = parse_config(ReproduceConfig, ["--extra_agents=[act,diffusion]"], "reproduce")
+    assert cfg.extra_agents == ["act", "diffusion"]
+    assert parse_config(ReproduceConfig, [], "reproduce").extra_agents == []
+    full = train_args(tmp_path, "act", "cube", SCALES["full"], CONFIGS_DIR)
+    assert (
+        not any(a.startswith("--steps") for a in full) and f"--config_path={CONFIGS_DIR / 'act.json'}" in full
+    )
+    assert "--steps=200" in train_args(tmp_path, "diffusion", "cube", SCALES["quick"], CONFIGS_DIR)
+    assert "--steps=10000" in train_args(tmp_path, "bc_objc", "cube", SCALES["full"], CONFIGS_DIR)
+    with pytest.raises(SystemExit):
+        parse_config(ReproduceConfig, ["--extra_agents=[act,pi0]"], "reproduce")
+    assert "extra_agents must be among act, diffusion; got pi0" in capsys.readouterr().err
+
+
 def test_scale_defaults_to_the_papers(capsys):
     from lerobot_chopsticks.cli import parse_config
     from lerobot_chopsticks.reproduce.pipeline import SCALES, ReproduceConfig

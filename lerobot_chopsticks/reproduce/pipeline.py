@@ -10,6 +10,11 @@ the command runs again; an unfinished one is redone from scratch: :mod:`.jobs`):
                                train the same BC a second time)
 3. ``eval:<row>:<object>``     grid trials per row and object (LeRobot's ``eval_policy``), Replay included;
                                100 at full scale: four passes over the 25 cells
+
+With ``--extra_agents='[act,diffusion]'`` LeRobot's own ACT and Diffusion Policy
+(``configs/act.json``, ``configs/diffusion.json``) are trained and evaluated in stages 2-3 too, on
+the same data and trials, and reported beside Table I (hours per row on a CPU at full scale:
+configs/README.md). Added to a finished run, only their stages and the report run.
 4. ``noise_gym``               noise injection on the paper's MuJoCo tasks, CS285 experts (noise_gym.json/png)
 5. ``report``                  table_1.md/json, heatmaps.png, covariate_shift.png/json
 
@@ -23,14 +28,14 @@ import json
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from lerobot_chopsticks.reproduce.jobs import Job, Stages, output_to, run_jobs, worker_pool
-from lerobot_chopsticks.reproduce.report import AGENTS, OBJECTS, ROWS
+from lerobot_chopsticks.reproduce.report import AGENTS, EXTRA_ROWS, OBJECTS, ROWS
 
 # The agents' lerobot-train configs, package data (in a checkout also at the root: configs/ links here).
 CONFIGS_DIR = Path(str(resources.files("lerobot_chopsticks") / "configs"))
@@ -44,6 +49,7 @@ class Scale:
 
     demos: int  # successful demonstrations per object
     bc_steps: int  # lerobot-train steps of the networks (a k-NN's indexing takes one epoch)
+    chunk_steps: int | None  # lerobot-train steps of ACT / Diffusion (None: their configs' own)
     episode_length: int  # evaluation time limit, steps at 100 Hz
     trials: int  # grid trials per row and object (25 visit every cell once)
     noise_gym: str  # size preset of the noise_gym experiment (lerobot_chopsticks.noise_gym.PRESETS)
@@ -55,6 +61,7 @@ SCALES = {
     "full": Scale(
         demos=500,
         bc_steps=10000,
+        chunk_steps=None,
         episode_length=1500,
         trials=100,
         noise_gym="full",
@@ -63,12 +70,13 @@ SCALES = {
     "quick": Scale(
         demos=30,
         bc_steps=1000,
+        chunk_steps=200,
         episode_length=1000,
         trials=25,
         noise_gym="quick",
     ),
     # The test suite's end-to-end run: seconds per stage.
-    "tiny": Scale(demos=2, bc_steps=20, episode_length=150, trials=2, noise_gym="tiny"),
+    "tiny": Scale(demos=2, bc_steps=20, chunk_steps=2, episode_length=150, trials=2, noise_gym="tiny"),
 }
 
 
@@ -86,10 +94,15 @@ class ReproduceConfig:
     configs: Path = CONFIGS_DIR
     # leave out stage 5 (noise injection on the paper's MuJoCo tasks)
     skip_noise_gym: bool = False
+    # LeRobot's policies to train and evaluate beside Table I, e.g. '[act,diffusion]'
+    extra_agents: list[str] = field(default_factory=list)
 
     def __post_init__(self):
         if self.scale not in SCALES:
             raise ValueError(f"scale must be one of {', '.join(SCALES)}; got {self.scale!r}")
+        known = [key for key, _ in EXTRA_ROWS]
+        if unknown := [a for a in self.extra_agents if a not in known]:
+            raise ValueError(f"extra_agents must be among {', '.join(known)}; got {', '.join(unknown)}")
 
 
 def dataset_dir(out: Path, obj: str) -> Path:
@@ -117,12 +130,13 @@ def collect(out: Path, obj: str, scale: Scale, workers: int) -> dict:
 
 
 def lerobot_train_args(
-    config_path: Path, dataset_root: Path, repo_id: str, output_dir: Path, job_name: str, steps: int
+    config_path: Path, dataset_root: Path, repo_id: str, output_dir: Path, job_name: str, steps: int | None
 ) -> list[str]:
     """The ``lerobot-train`` arguments of one training: a config file, the dataset and the sizes.
 
-    Networks train for ``steps``; a k-NN's training is indexing, one epoch. The loader runs in
-    the training process (``num_workers=0``): two trainings already share the two cores.
+    Networks train for ``steps`` (None: the config's own); a k-NN's training is indexing, one
+    epoch. The loader runs in the training process (``num_workers=0``): two trainings already
+    share the two cores.
     """
     config = json.loads(config_path.read_text())
     if config["policy"]["type"] == "knn":
@@ -134,26 +148,26 @@ def lerobot_train_args(
         f"--dataset.root={dataset_root}",
         f"--output_dir={output_dir}",
         f"--job_name={job_name}",
-        f"--steps={steps}",
+        *([f"--steps={steps}"] if steps is not None else []),
         "--num_workers=0",
         "--save_checkpoint=true",
     ]
 
 
 def train_args(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> list[str]:
-    """The ``lerobot-train`` arguments of one agent of Table I on one object."""
+    """The ``lerobot-train`` arguments of one agent (of Table I, or ACT / Diffusion) on one object."""
     return lerobot_train_args(
         configs / f"{agent}.json",
         dataset_dir(out, obj),
         f"local/chopsticks_{obj}",
         policy_dir(out, agent, obj),
         f"{agent}_{obj}",
-        scale.bc_steps,
+        scale.chunk_steps if agent in dict(EXTRA_ROWS) else scale.bc_steps,
     )
 
 
 def train(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> dict:
-    """Train one agent of Table I; its log goes to ``logs/``."""
+    """Train one agent; its log goes to ``logs/``."""
     args = train_args(out, agent, obj, scale, configs)
     log = out / "logs" / f"train_{agent}_{obj}.log"
     return run_lerobot_train(args, log, pretrained_path(out, agent, obj))
@@ -223,7 +237,8 @@ def evaluate(out: Path, row: str, obj: str, scale: Scale) -> dict:
     return {"success_rate": result.success_rate}
 
 
-def report(out: Path) -> str:
+def report(out: Path, rows: list[str]) -> str:
+    """Table I, the heatmaps and Fig. 4 of the evaluations of ``rows``."""
     from lerobot.datasets import LeRobotDataset
     from lerobot.utils.constants import OBS_STATE
 
@@ -231,7 +246,7 @@ def report(out: Path) -> str:
 
     results = {
         row: {obj: json.loads((out / "eval" / row / f"{obj}.json").read_text()) for obj in OBJECTS}
-        for row, _ in ROWS
+        for row in rows
     }
     markdown = write_table(results, out)
     plot_heatmaps(results, out / "heatmaps.png")
@@ -242,7 +257,7 @@ def report(out: Path) -> str:
         for obj in OBJECTS
     }
     states = {
-        row: {obj: np.load(out / "eval" / row / f"{obj}_states.npy") for obj in OBJECTS} for row, _ in ROWS
+        row: {obj: np.load(out / "eval" / row / f"{obj}_states.npy") for obj in OBJECTS} for row in rows
     }
     shift = shift_table(states, demo_states)
     (out / "covariate_shift.json").write_text(json.dumps(shift, indent=2))
@@ -279,8 +294,7 @@ def run(cfg: ReproduceConfig) -> int:
     )
     train_jobs = [  # an interrupted training restarts from scratch
         Job(f"train:{a}:{o}", train, (out, a, o, scale, cfg.configs), (policy_dir(out, a, o),))
-        for a in AGENTS
-        if a != "ensemble"
+        for a in (*(a for a in AGENTS if a != "ensemble"), *cfg.extra_agents)
         for o in OBJECTS
     ]
     ensemble_jobs = [
@@ -293,20 +307,24 @@ def run(cfg: ReproduceConfig) -> int:
         )
         for o in OBJECTS
     ]
+    rows = [*(row for row, _ in ROWS), *cfg.extra_agents]
     eval_jobs = [
         Job(
             f"eval:{row}:{o}",
             evaluate,
             (out, row, o, scale),
-            after=(f"train:{row}:{o}",) if row in AGENTS else (),
+            after=(f"train:{row}:{o}",) if row not in ("expert", "replay") else (),
         )
-        for row, _ in ROWS
+        for row in rows
         for o in OBJECTS
     ]
     with worker_pool(cfg.workers) as pool:
         run_jobs(pool, stages, noise_jobs + train_jobs + ensemble_jobs + eval_jobs, "train, evaluate")
 
-    stages.run("report", lambda: {"table": report(out)})
+    report_record = stages.record("report")
+    if report_record.is_file() and json.loads(report_record.read_text()).get("rows") != rows:
+        report_record.unlink()  # a report of other rows (extra agents added or left out)
+    stages.run("report", lambda: {"rows": rows, "table": report(out, rows)})
     print(
         f"\nTable I (success %, simulation / paper), {cfg.scale} scale, {time.perf_counter() - start:.0f} s:\n"
     )

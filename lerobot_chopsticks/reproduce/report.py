@@ -29,6 +29,9 @@ ROWS: tuple[tuple[str, str], ...] = (
     ("ensemble", "Ensemble"),
 )
 AGENTS = tuple(key for key, _ in ROWS if key not in ("expert", "replay"))
+# LeRobot's own policies, trained and evaluated as Table I's agents when asked for
+# (``reproduce --extra_agents``); not the paper's, so reported beside its table, not in it.
+EXTRA_ROWS: tuple[tuple[str, str], ...] = (("act", "ACT"), ("diffusion", "Diffusion Policy"))
 # Table I of Ke et al. (ICRA 2021): success (%) over 25 trials on the real robot.
 PAPER_TABLE_I: dict[str, dict[str, float]] = {
     "expert": {"cube": 100, "ball20": 80, "ball14": 68, "all": 82.7},
@@ -71,11 +74,12 @@ def pooled(results: dict[str, dict[str, dict]], key: str, first: int | None = No
     return [ok for obj in OBJECTS for ok in results[key][obj]["successes"][:first]]
 
 
-def table_rows(results: dict[str, dict[str, dict]], first: int | None = None) -> list[dict]:
-    """One row per agent: our success per object and pooled (over the first ``first`` trials of
-    each object if given), with 95 % intervals and trial counts, and the paper's beside."""
+def table_rows(results: dict[str, dict[str, dict]], first: int | None = None, rows_of=ROWS) -> list[dict]:
+    """One row per agent of ``rows_of``: our success per object and pooled (over the first
+    ``first`` trials of each object if given), with 95 % intervals and trial counts, and the
+    paper's beside (None for a row the paper does not have)."""
     rows = []
-    for key, label in ROWS:
+    for key, label in rows_of:
         trials = {obj: results[key][obj]["successes"][:first] for obj in OBJECTS}
         trials["all"] = pooled(results, key, first)
         rows.append(
@@ -85,7 +89,7 @@ def table_rows(results: dict[str, dict[str, dict]], first: int | None = None) ->
                 "sim": {c: 100.0 * float(np.mean(t)) for c, t in trials.items()},
                 "ci95": {c: wilson(sum(t), len(t)) for c, t in trials.items()},
                 "trials": {c: len(t) for c, t in trials.items()},
-                "paper": PAPER_TABLE_I[key],
+                "paper": PAPER_TABLE_I.get(key),
             }
         )
     return rows
@@ -108,8 +112,10 @@ def claim_tests(results: dict[str, dict[str, dict]]) -> list[dict]:
 
 
 def table_markdown(rows: list[dict], intervals: bool = False) -> str:
-    """The paper's layout (ours / paper, %); with ``intervals``, ours with its 95 % interval."""
-    header = ["Method", *(f"{objects.OBJECTS[c].label} sim / paper" for c in OBJECTS), "All sim / paper"]
+    """The paper's layout (ours / paper, %; ours alone for rows the paper does not have); with
+    ``intervals``, ours with its 95 % interval."""
+    paper = " / paper" if rows[0]["paper"] else ""
+    header = ["Method", *(f"{objects.OBJECTS[c].label} sim{paper}" for c in OBJECTS), f"All sim{paper}"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
         cells = []
@@ -117,7 +123,7 @@ def table_markdown(rows: list[dict], intervals: bool = False) -> str:
             ours = f"{row['sim'][c]:.1f}"
             if intervals:
                 ours += " [{:.0f}, {:.0f}]".format(*row["ci95"][c])
-            cells.append(f"{ours} / {row['paper'][c]:g}")
+            cells.append(f"{ours} / {row['paper'][c]:g}" if paper else ours)
         lines.append("| " + " | ".join([row["label"], *cells]) + " |")
     return "\n".join(lines) + "\n"
 
@@ -132,9 +138,16 @@ def claims_markdown(tests: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def extra_rows(results: dict[str, dict[str, dict]]) -> tuple[tuple[str, str], ...]:
+    """The rows of :data:`EXTRA_ROWS` that ``results`` has."""
+    return tuple((key, label) for key, label in EXTRA_ROWS if key in results)
+
+
 def write_table(results: dict[str, dict[str, dict]], out_dir: Path) -> str:
-    """Write table_1.md and table_1.json (first pass, every trial, the claims); return the markdown."""
-    n = min(len(results[key][obj]["successes"]) for key, _ in ROWS for obj in OBJECTS)
+    """Write table_1.md and table_1.json (first pass, every trial, the claims, and LeRobot's
+    policies beside if evaluated); return the markdown."""
+    extras = extra_rows(results)
+    n = min(len(results[key][obj]["successes"]) for key, _ in (*ROWS, *extras) for obj in OBJECTS)
     first_pass = table_rows(results, first=PAPER_TRIALS)
     parts = [
         f"Success (%), simulation / paper, the first {min(n, PAPER_TRIALS)} trials per object (the paper's protocol):\n\n",
@@ -149,10 +162,27 @@ def write_table(results: dict[str, dict[str, dict]], out_dir: Path) -> str:
         ]
     tests = claim_tests(results)
     parts += ["\nThe paper's claims, every trial pooled over the objects:\n\n", claims_markdown(tests)]
+    beside = {}
+    if extras:
+        beside = {"first_pass": table_rows(results, PAPER_TRIALS, extras), "every_trial": None}
+        parts += [
+            "\nLeRobot's policies (not in the paper), the same demonstrations and trials; "
+            f"success (%), the first {min(n, PAPER_TRIALS)} trials per object:\n\n",
+            table_markdown(beside["first_pass"]),
+        ]
+        if n > PAPER_TRIALS:
+            beside["every_trial"] = table_rows(results, rows_of=extras)
+            parts += [
+                f"\nLeRobot's policies, every trial ({n} per object), with 95 % Wilson intervals:\n\n",
+                table_markdown(beside["every_trial"], True),
+            ]
     markdown = "".join(parts)
     (out_dir / "table_1.md").write_text(markdown)
     (out_dir / "table_1.json").write_text(
-        json.dumps({"first_pass": first_pass, "every_trial": every, "claims": tests}, indent=2)
+        json.dumps(
+            {"first_pass": first_pass, "every_trial": every, "claims": tests, "lerobot_policies": beside},
+            indent=2,
+        )
     )
     return markdown
 
@@ -169,14 +199,16 @@ def success_grid(successes: list[bool], seeds: list[int]) -> np.ndarray:
 
 
 def plot_heatmaps(results: dict[str, dict[str, dict]], path: Path) -> None:
-    """A 5 x 5 success map per agent (rows) and object (columns); the robot sits below each map."""
+    """A 5 x 5 success map per agent (rows, LeRobot's policies last) and object (columns); the
+    robot sits below each map."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(ROWS), len(OBJECTS), figsize=(2.2 * len(OBJECTS), 2.0 * len(ROWS)))
-    for i, (key, label) in enumerate(ROWS):
+    rows = (*ROWS, *extra_rows(results))
+    fig, axes = plt.subplots(len(rows), len(OBJECTS), figsize=(2.2 * len(OBJECTS), 2.0 * len(rows)))
+    for i, (key, label) in enumerate(rows):
         for j, obj in enumerate(OBJECTS):
             ax = axes[i, j]
             res = results[key][obj]
