@@ -11,15 +11,16 @@ the command runs again; an unfinished one is redone from scratch: :mod:`.jobs`):
 3. ``eval:<row>:<object>``     grid trials per row and object (LeRobot's ``eval_policy``), Replay included;
                                100 at full scale: four passes over the 25 cells
 
-With ``--extra_agents='[act,diffusion]'`` LeRobot's own ACT and Diffusion Policy
-(``configs/act.json``, ``configs/diffusion.json``) are trained and evaluated in stages 2-3 too, on
-the same data and trials, and reported beside Table I (hours per row on a CPU at full scale:
-configs/README.md). Added to a finished run, only their stages and the report run.
 4. ``noise_gym``               noise injection on the paper's MuJoCo tasks, CS285 experts (noise_gym.json/png)
 5. ``report``                  table_1.md/json, heatmaps.png, covariate_shift.png/json
 
 Stages 2-4 share one pool of worker processes, each job queued as soon as the stages it reads
 are done (noise_gym, which reads none, first): no core idles at a barrier between stages.
+
+With ``--extra_agents='[act,diffusion]'`` LeRobot's own ACT and Diffusion Policy
+(``configs/act.json``, ``configs/diffusion.json``) are trained and evaluated in stages 2-3 too, on
+the same data and trials, and reported beside Table I (hours per row on a CPU at full scale:
+configs/README.md). Added to a finished run, only their stages and the report run.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_chopsticks.reproduce.jobs import Job, Stages, output_to, run_jobs, worker_pool
-from lerobot_chopsticks.reproduce.report import AGENTS, EXTRA_ROWS, OBJECTS, ROWS
+from lerobot_chopsticks.reproduce.report import AGENTS, EXTRA_AGENTS, OBJECTS, ROWS
 
 # The agents' lerobot-train configs, package data (in a checkout also at the root: configs/ links here).
 CONFIGS_DIR = Path(str(resources.files("lerobot_chopsticks") / "configs"))
@@ -100,9 +101,10 @@ class ReproduceConfig:
     def __post_init__(self):
         if self.scale not in SCALES:
             raise ValueError(f"scale must be one of {', '.join(SCALES)}; got {self.scale!r}")
-        known = [key for key, _ in EXTRA_ROWS]
-        if unknown := [a for a in self.extra_agents if a not in known]:
-            raise ValueError(f"extra_agents must be among {', '.join(known)}; got {', '.join(unknown)}")
+        if unknown := [a for a in self.extra_agents if a not in EXTRA_AGENTS]:
+            raise ValueError(
+                f"extra_agents must be among {', '.join(EXTRA_AGENTS)}; got {', '.join(unknown)}"
+            )
 
 
 def dataset_dir(out: Path, obj: str) -> Path:
@@ -162,7 +164,7 @@ def train_args(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> 
         f"local/chopsticks_{obj}",
         policy_dir(out, agent, obj),
         f"{agent}_{obj}",
-        scale.chunk_steps if agent in dict(EXTRA_ROWS) else scale.bc_steps,
+        scale.chunk_steps if agent in EXTRA_AGENTS else scale.bc_steps,
     )
 
 
@@ -313,7 +315,7 @@ def run(cfg: ReproduceConfig) -> int:
             f"eval:{row}:{o}",
             evaluate,
             (out, row, o, scale),
-            after=(f"train:{row}:{o}",) if row not in ("expert", "replay") else (),
+            after=(f"train:{row}:{o}",) if row in (*AGENTS, *EXTRA_AGENTS) else (),
         )
         for row in rows
         for o in OBJECTS

@@ -32,6 +32,7 @@ AGENTS = tuple(key for key, _ in ROWS if key not in ("expert", "replay"))
 # LeRobot's own policies, trained and evaluated as Table I's agents when asked for
 # (``reproduce --extra_agents``); not the paper's, so reported beside its table, not in it.
 EXTRA_ROWS: tuple[tuple[str, str], ...] = (("act", "ACT"), ("diffusion", "Diffusion Policy"))
+EXTRA_AGENTS = tuple(key for key, _ in EXTRA_ROWS)
 # Table I of Ke et al. (ICRA 2021): success (%) over 25 trials on the real robot.
 PAPER_TABLE_I: dict[str, dict[str, float]] = {
     "expert": {"cube": 100, "ball20": 80, "ball14": 68, "all": 82.7},
