@@ -22,6 +22,7 @@ drive the robot itself on the validation placements.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -367,12 +368,20 @@ def evaluate(
     episodes: int,
     start_seed: int = VALIDATION_START_SEED,
     labeller: str = "shadow",
+    object_y: tuple[float, float] | None = None,
     **env_kw,
 ) -> list[Episode]:
+    """``episodes`` rollouts on the random placements of seeds ``start_seed``, ``start_seed + 1``, ...;
+    with ``object_y`` = (low, high), on the first of those seeds whose object lies in that band of y."""
     from lerobot_chopsticks.sim.env import ChopsticksEnv
 
     env = ChopsticksEnv(task, placement="random", **env_kw)
-    out = [rollout(env, policy, task, start_seed + i, labeller=labeller) for i in range(episodes)]
+    seeds = itertools.count(start_seed)
+    if object_y is not None:
+        seeds = (
+            s for s in seeds if object_y[0] <= env.reset(seed=s)[0]["agent_pos"][OBJECT][1] <= object_y[1]
+        )
+    out = [rollout(env, policy, task, s, labeller=labeller) for s in itertools.islice(seeds, episodes)]
     env.close()
     return out
 
@@ -715,6 +724,14 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--episodes", type=int, default=25, help="validation rollouts")
     p.add_argument(
+        "--object-y",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("LOW", "HIGH"),
+        help="rollouts, labeller-drives: only validation seeds whose object's y (m) is in this band",
+    )
+    p.add_argument(
         "--members", type=int, default=1, help="rollouts: average N networks (seeds SEED..SEED+N-1)"
     )
     p.add_argument("--rounds", type=int, default=4, help="DAgger rounds")
@@ -839,7 +856,7 @@ def main() -> None:
         result["shadow_label_gaps"] = shadow_label_gaps(demos, args.task, args.episodes, args.labeller)
     elif args.mode == "labeller-drives":
         result["validation"] = summarise(
-            evaluate(None, args.task, args.episodes, labeller=args.labeller, **env_kw)
+            evaluate(None, args.task, args.episodes, labeller=args.labeller, object_y=args.object_y, **env_kw)
         )
     elif args.mode == "takeover":
         from lerobot_chopsticks.sim.env import ChopsticksEnv
@@ -870,7 +887,9 @@ def main() -> None:
                 path = args.save if len(nets) == 1 else args.save.with_name(f"{args.save.stem}_{i}.pt")
                 torch.save(net.state_dict(), path)
         policy = as_policy(nets, args.frame)
-        result["validation"] = summarise(evaluate(policy, args.task, args.episodes, **env_kw))
+        result["validation"] = summarise(
+            evaluate(policy, args.task, args.episodes, object_y=args.object_y, **env_kw)
+        )
     else:
         from lerobot_chopsticks.sim.env import ChopsticksEnv
 

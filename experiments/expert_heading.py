@@ -1,4 +1,4 @@
-"""Which demonstrations the scripted expert fails, by the sticks' heading at the grasp (issue #11).
+"""Which demonstrations the scripted expert fails, by the sticks' heading at the grasp and by the object's y (issue #11).
 
     .venv/bin/python experiments/expert_heading.py --data outputs/x/data/cube --task cube \
         --out outputs/x/expert_heading_cube.json
@@ -25,6 +25,8 @@ from lerobot_chopsticks.sim.env import ChopsticksEnv
 from lerobot_chopsticks.sim.expert import ScriptedExpert
 
 HEADING_BINS_DEG = (0, 5, 10, 15, 20, 30)
+SIGNED_HEADING_BINS_DEG = (-30, -20, -10, 0, 10, 20, 30)
+OBJECT_Y_BINS = tuple(np.linspace(-0.08, 0.08, 9))  # m, the random placements' range
 
 
 def main() -> None:
@@ -38,18 +40,27 @@ def main() -> None:
     kept = set(episodes.column("seed").to_pylist())
     env = ChopsticksEnv(args.task, placement="random")
     expert = ScriptedExpert(args.task)
-    failed, heading = [], []
+    failed, heading, object_y = [], [], []
     for seed in range(max(kept) + 1):
         obs, _ = env.reset(seed=seed)
         expert.reset(seed)  # the episode's style, as the collector draws it
         heading.append(np.degrees(expert.heading(obs["agent_pos"][OBJECT])))
+        object_y.append(obs["agent_pos"][OBJECT][1])
         failed.append(seed not in kept)
     env.close()
-    failed, heading = np.array(failed), np.abs(np.array(heading))
-    bins = []
-    for lo, hi in itertools.pairwise(HEADING_BINS_DEG):
-        m = (heading >= lo) & (heading < hi)
-        bins.append({"abs_heading_deg": [lo, hi], "episodes": int(m.sum()), "failed": int(failed[m].sum())})
+    failed, heading, object_y = np.array(failed), np.array(heading), np.array(object_y)
+
+    def by(values: np.ndarray, edges, key: str) -> list[dict]:
+        rows = []
+        for lo, hi in itertools.pairwise(edges):
+            m = (values >= lo) & (values < hi)
+            rows.append(
+                {key: [round(lo, 3), round(hi, 3)], "episodes": int(m.sum()), "failed": int(failed[m].sum())}
+            )
+        return rows
+
+    signed, heading = heading, np.abs(heading)
+    bins = by(heading, HEADING_BINS_DEG, "abs_heading_deg")
     result = {
         "data": str(args.data),
         "episodes": len(failed),
@@ -59,6 +70,8 @@ def main() -> None:
             "failed": float(np.median(heading[failed])),
         },
         "by_heading": bins,
+        "by_signed_heading": by(np.array(signed), SIGNED_HEADING_BINS_DEG, "heading_deg"),
+        "by_object_y": by(object_y, OBJECT_Y_BINS, "object_y_m"),
     }
     report(result, args.out)
 

@@ -69,12 +69,25 @@ def test_expert_is_deterministic_given_its_seed_and_states():
 
 
 def test_styles_vary_with_the_seed_within_their_ranges():
-    styles = [Style.sample(np.random.default_rng(seed)) for seed in range(50)]
+    styles = [ScriptedExpert("cube", seed=seed).style for seed in range(50)]
     assert len({s.speed for s in styles}) == 50
     assert all(0.06 <= s.speed <= 0.11 and abs(s.yaw_offset) <= 0.25 for s in styles)
     assert any(s.pause_steps > 0 for s in styles) and any(s.pause_steps == 0 for s in styles)
     assert ScriptedExpert("cube", seed=None).style == Style()
     assert ScriptedExpert("cube", seed=1).style == ScriptedExpert("ball14", seed=1).style
+
+
+def test_styles_are_independent_of_the_placement_of_the_same_seed():
+    # env.reset(seed=s) and expert.reset(s) are called with the same seed by the collector; with one
+    # random stream the heading offset was an exact linear function of the object's y.
+    env, expert = ChopsticksEnv(task="cube"), ScriptedExpert("cube")
+    rows = []
+    for seed in range(200):
+        obs, _ = env.reset(seed=seed)
+        expert.reset(seed)
+        rows.append([*obs["agent_pos"][8:10], expert.style.speed, expert.style.yaw_offset])
+    corr = np.corrcoef(np.array(rows).T)
+    assert abs(corr[0, 2]) < 0.25 and abs(corr[1, 3]) < 0.25  # x vs speed, y vs heading offset
 
 
 def test_dropped_object_sends_the_expert_back_to_approach():

@@ -37,9 +37,9 @@ MAX_STEPS = 600
 
 # name: env kwargs, reset seed, expert style seed ("mean" = the mean style, "random" = random actions)
 CASES = {
-    "cube_grid_error": ({"task": "cube", "placement": "grid"}, 7, 7),
+    "cube_grid_error": ({"task": "cube", "placement": "grid"}, 7, 8),
     "cube_random_error_seed3": ({"task": "cube", "model_error_seed": 3}, 11, None),
-    "ball20_grid_exact": ({"task": "ball20", "placement": "grid", "model_error": 0.0}, 18, 4),
+    "ball20_grid_exact": ({"task": "ball20", "placement": "grid", "model_error": 0.0}, 18, 10),
     "ball14_grid_error": ({"task": "ball14", "placement": "grid"}, 2, 9),
     # Fails (drops and retries) within MAX_STEPS: the regrasp path.
     "ball14_grid_error_seed5": ({"task": "ball14", "placement": "grid", "model_error_seed": 5}, 2, 9),

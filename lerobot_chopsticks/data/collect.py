@@ -32,7 +32,7 @@ from lerobot_chopsticks.layout import ACTION_DIM, OPENING, POS
 
 PAPER_EPISODES = 500  # successful demonstrations per object (paper, Appendix A)
 # DART noise of seed s comes from default_rng([s, DART_STREAM]): deterministic per episode and
-# independent of the env's and the expert style's streams (default_rng(s)).
+# independent of the env's stream (default_rng(s)) and the expert style's (sim/expert.py's STYLE_STREAM).
 DART_STREAM = 1
 
 

@@ -32,6 +32,11 @@ BOTTOM_GAP = 0.005  # m, between the object and the bottom stick before closing
 TOP_GAP = 0.006  # m, between the object and the open top stick
 SQUEEZE = 0.06  # rad: closing target below the contact angle, which sets the grip force
 SETTLE_STEPS = 15  # steps of closing before lifting
+# The style's random stream for seed s is default_rng([s, STYLE_STREAM]), not default_rng(s): the env
+# draws the placement first from default_rng(s), so the same stream would make each style field a
+# function of the placement (the speed of x, the heading offset of y). Stream 1 is the collector's DART
+# noise (``data/collect.py``).
+STYLE_STREAM = 2
 _LIFT = np.array([0.0, 0.0, LIFT_HEIGHT + 0.03])  # lift target above the grasp pose
 # The range of each continuous style field that ``Style.sample`` draws uniformly from.
 STYLE_RANGES = {
@@ -82,7 +87,7 @@ class ScriptedExpert:
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:
-        self.style = Style() if seed is None else Style.sample(np.random.default_rng(seed))
+        self.style = Style() if seed is None else Style.sample(np.random.default_rng([seed, STYLE_STREAM]))
         self._above = np.array([0.0, 0.0, self.style.approach_height])
         self._paused = 0
         self._closing = 0  # steps spent closing, so that the squeeze settles before lifting
