@@ -109,7 +109,7 @@ def test_lerobot_policies_added_to_a_finished_run_are_trained_evaluated_and_repo
     assert rerun == sorted([*new, "report.json"])
     train = json.loads((tiny_run / "stages" / "train__act__cube.json").read_text())["command"]
     assert "act.json" in train and "--steps=2" in train
-    beside = json.loads((tiny_run / "table_1.json").read_text())["lerobot_policies"]["first_pass"]
+    beside = json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"]["first_pass"]
     assert [r["agent"] for r in beside] == ["act", "diffusion"]
     assert "| ACT |" in (tiny_run / "table_1.md").read_text()
     assert set(json.loads((tiny_run / "covariate_shift.json").read_text())) >= {"act", "diffusion"}
@@ -117,7 +117,39 @@ def test_lerobot_policies_added_to_a_finished_run_are_trained_evaluated_and_repo
     assert plt.imread(tiny_run / "heatmaps.png").shape[0] == 110 * 2 * (len(ROWS) + 2)
     # Left out again, the report is of Table I's rows alone.
     assert main(args) == 0
-    assert json.loads((tiny_run / "table_1.json").read_text())["lerobot_policies"] == {}
+    assert json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"] == {}
+
+
+@pytest.mark.slow
+def test_dart_and_dagger_rows_train_bc_objc_on_their_own_data_and_are_reported_with_their_labels(tiny_run):
+    from lerobot.datasets import LeRobotDataset
+
+    before = {p.name: p.stat().st_mtime_ns for p in (tiny_run / "stages").glob("*.json")}
+    args = ["reproduce", "--scale=tiny", f"--output_dir={tiny_run}", "--workers=1", "--skip_noise_gym=true"]
+    assert main([*args, "--extra_agents=[dart,dagger]"]) == 0
+    after = {p.name: p.stat().st_mtime_ns for p in (tiny_run / "stages").glob("*.json")}
+    rerun = sorted(name for name in after if after[name] != before.get(name))
+    rows = ("bc_objc_dart", "ensemble_dart", "bc_objc_dagger", "ensemble_dagger")
+    new = [f"{s}__{a}__{o}.json" for s in ("eval", "train") for a in rows for o in OBJECTS]
+    new += [f"collect_dart__{o}.json" for o in OBJECTS] + [f"dagger__{o}__1.json" for o in OBJECTS]
+    assert rerun == sorted([*new, "report.json"])
+    # DART: BC+ObjC's config on DART demonstrations (their source says so).
+    train = json.loads((tiny_run / "stages" / "train__bc_objc_dart__cube.json").read_text())["command"]
+    assert "bc_objc.json" in train and f"--dataset.root={tiny_run / 'data_dart' / 'cube'}" in train
+    dart = LeRobotDataset("local/chopsticks_cube", root=tiny_run / "data_dart" / "cube")
+    assert dart.meta.total_episodes == 2
+    # DAgger, one round at this size: the demonstrations plus the round-0 agent's labelled rollout.
+    demos = json.loads((tiny_run / "data" / "cube" / "meta" / "info.json").read_text())["total_frames"]
+    record = json.loads((tiny_run / "stages" / "dagger__cube__1.json").read_text())
+    assert record["episodes"] == 1 and record["labels"] == demos + record["new_labels"] > demos
+    train = json.loads((tiny_run / "stages" / "train__bc_objc_dagger__cube.json").read_text())["command"]
+    assert "bc_objc.json" in train and str(tiny_run / "data_dagger" / "cube" / "round_1") in train
+    beside = json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"]["first_pass"]
+    assert [r["agent"] for r in beside] == list(rows)
+    labels = {r["agent"]: r["labels"]["cube"] for r in beside}
+    assert labels["bc_objc_dagger"] == labels["ensemble_dagger"] == record["labels"]
+    assert labels["bc_objc_dart"] == labels["ensemble_dart"] == dart.meta.total_frames
+    assert "| BC+ObjC+DAgger |" in (tiny_run / "table_1.md").read_text()
 
 
 def test_extra_agents_are_lerobot_policies_trained_for_their_configs_steps_at_full_scale(tmp_path, capsys):
@@ -135,7 +167,7 @@ def test_extra_agents_are_lerobot_policies_trained_for_their_configs_steps_at_fu
     assert "--steps=10000" in train_args(tmp_path, "bc_objc", "cube", SCALES["full"], CONFIGS_DIR)
     with pytest.raises(SystemExit):
         parse_config(ReproduceConfig, ["--extra_agents=[act,pi0]"], "reproduce")
-    assert "extra_agents must be among act, diffusion; got pi0" in capsys.readouterr().err
+    assert "extra_agents must be among act, diffusion, dart, dagger; got pi0" in capsys.readouterr().err
 
 
 def test_scale_defaults_to_the_papers(capsys):

@@ -96,15 +96,21 @@ def test_table_of_one_pass_has_no_second_table(tmp_path):
     assert json.loads((tmp_path / "table_1.json").read_text())["every_trial"] is None
 
 
-def test_lerobot_policies_get_a_table_of_their_own_without_the_papers_numbers(tmp_path):
+def test_rows_beside_table_1_get_a_table_of_their_own_with_their_labels_and_no_paper(tmp_path):
     results = results_with({"expert": 1.0}, 100)
     results["act"] = {obj: {"successes": [t < 50 for t in range(100)]} for obj in OBJECTS}
-    table_1, beside = write_table(results, tmp_path).split("LeRobot's policies (not in the paper)")
-    assert "ACT" not in table_1 and "Diffusion" not in beside
-    assert "| Method | Cube sim | Ball ⌀20 mm sim | Ball ⌀14 mm sim | All sim |" in beside
-    assert "| ACT | 100.0 | 100.0 | 100.0 | 100.0 |" in beside  # the first 25 trials of each object
-    assert "| ACT | 50.0 [40, 60] | 50.0 [40, 60] | 50.0 [40, 60] | 50.0 [44, 56] |" in beside
+    labels = {"act": {"cube": 1200, "ball20": 900, "ball14": 1000}}
+    table_1, beside = write_table(results, tmp_path, labels).split("Beside Table I (not in the paper)")
+    assert "ACT" not in table_1 and "Diffusion" not in beside and "expert labels" not in table_1
+    header = "| Method | Cube sim | Ball ⌀20 mm sim | Ball ⌀14 mm sim | All sim | expert labels, cube / ball20 / ball14 |"
+    assert header in beside
+    assert "| ACT | 100.0 | 100.0 | 100.0 | 100.0 | 1 200 / 900 / 1 000 |" in beside  # the first 25 trials
+    assert (
+        "| ACT | 50.0 [40, 60] | 50.0 [40, 60] | 50.0 [40, 60] | 50.0 [44, 56] | 1 200 / 900 / 1 000 |"
+        in beside
+    )
     saved = json.loads((tmp_path / "table_1.json").read_text())
     assert [r["agent"] for r in saved["first_pass"]] == [key for key, _ in ROWS]
-    assert [r["agent"] for r in saved["lerobot_policies"]["first_pass"]] == ["act"]
-    assert saved["lerobot_policies"]["every_trial"][0]["paper"] is None
+    assert [r["agent"] for r in saved["beside_table_1"]["first_pass"]] == ["act"]
+    assert saved["beside_table_1"]["every_trial"][0]["paper"] is None
+    assert saved["beside_table_1"]["every_trial"][0]["labels"] == labels["act"]

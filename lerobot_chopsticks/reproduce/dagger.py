@@ -144,28 +144,43 @@ def train(out: Path, cfg: DaggerConfig, round_index: int, pool: ProcessPoolExecu
 
 
 def rollout(out: Path, cfg: DaggerConfig, round_index: int) -> dict:
-    """Roll out the agent of the previous round, label its states, append them to a copy of the
-    previous aggregate."""
+    """Round ``round_index``'s aggregate: the previous one plus the labelled rollouts of its agent."""
+    return aggregate(
+        cfg.task,
+        checkpoint(out, round_index - 1),
+        data_dir(out, round_index - 1),
+        data_dir(out, round_index),
+        repo_id(cfg.task),
+        round_index,
+        cfg.episodes_per_round,
+        cfg.episode_length,
+    )
+
+
+def aggregate(
+    task: str,
+    agent: Path,
+    previous: Path,
+    target: Path,
+    repo: str,
+    round_index: int,
+    episodes: int,
+    episode_length: int,
+) -> dict:
+    """Roll out ``agent`` on ``episodes`` random placements (the seeds of ``round_index``), label its
+    states with the expert, and write them to ``target``: a copy of the aggregate ``previous``
+    with them appended. ``reproduce``'s DAgger rows call this too."""
     from lerobot_chopsticks.data.trajectory import validate_trajectory
     from lerobot_chopsticks.data.writer import write_dataset
     from lerobot_chopsticks.envs import ChopsticksEnvConfig
     from lerobot_chopsticks.layout import FPS
     from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS, run_eval_policy
 
-    env_cfg = ChopsticksEnvConfig(task=cfg.task, placement="random", episode_length=cfg.episode_length)
-    info = run_eval_policy(
-        env_cfg,
-        checkpoint(out, round_index - 1),
-        cfg.episodes_per_round,
-        round_seed(round_index, 0),
-        GRID_TRIALS,
-    )
-    trajectories = relabelled(info, cfg.task, round_index, env_cfg.model_error_seed)
-    target = data_dir(out, round_index)
-    shutil.copytree(data_dir(out, round_index - 1), target)
-    summary = write_dataset(
-        [validate_trajectory(t, FPS) for t in trajectories], target, repo_id(cfg.task), cfg.task, "append"
-    )
+    env_cfg = ChopsticksEnvConfig(task=task, placement="random", episode_length=episode_length)
+    info = run_eval_policy(env_cfg, agent, episodes, round_seed(round_index, 0), GRID_TRIALS)
+    trajectories = relabelled(info, task, round_index, env_cfg.model_error_seed)
+    shutil.copytree(previous, target)
+    summary = write_dataset([validate_trajectory(t, FPS) for t in trajectories], target, repo, task, "append")
     successes = sum(t.info.success for t in trajectories)
     return {
         "episodes": len(trajectories),

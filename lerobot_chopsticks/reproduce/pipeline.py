@@ -17,10 +17,17 @@ the command runs again; an unfinished one is redone from scratch: :mod:`.jobs`):
 Stages 2-4 share one pool of worker processes, each job queued as soon as the stages it reads
 are done (noise_gym, which reads none, first): no core idles at a barrier between stages.
 
-With ``--extra_agents='[act,diffusion]'`` LeRobot's own ACT and Diffusion Policy
-(``configs/act.json``, ``configs/diffusion.json``) are trained and evaluated in stages 2-3 too, on
-the same data and trials, and reported beside Table I (hours per row on a CPU at full scale:
-configs/README.md). Added to a finished run, only their stages and the report run.
+``--extra_agents`` adds rows beside Table I, trained and evaluated in stages 2-3 on the same
+trials (added to a finished run, only their stages and the report run):
+
+- ``act``, ``diffusion``: LeRobot's ACT and Diffusion Policy (``configs/act.json``,
+  ``configs/diffusion.json``) on the demonstrations (hours per row on a CPU at full scale).
+- ``dart``: ``collect_dart:<object>`` collects DART demonstrations (``DART_NOISE`` in the executed
+  actions, the expert's clean ones recorded) and BC+ObjC (``configs/bc_objc.json``) trains on them.
+- ``dagger``: ``Scale.dagger_rounds`` rounds from the run's BC+ObjC (round 0): ``dagger:<object>:r``
+  rolls out the agent of round r-1 and appends its states, labelled by the expert, to the
+  aggregate (:func:`.dagger.aggregate`); BC+ObjC trains on it from scratch.
+- each of the two also as the BC of an ensemble with k-NN+ObjC (``configs/ensemble.json``).
 """
 
 from __future__ import annotations
@@ -29,19 +36,25 @@ import json
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from lerobot_chopsticks.reproduce.jobs import Job, Stages, output_to, run_jobs, worker_pool
-from lerobot_chopsticks.reproduce.report import AGENTS, EXTRA_AGENTS, OBJECTS, ROWS
+from lerobot_chopsticks.reproduce.report import AGENTS, EXTRA_AGENTS, EXTRA_ROWS, OBJECTS, ROWS
 
 # The agents' lerobot-train configs, package data (in a checkout also at the root: configs/ links here).
 CONFIGS_DIR = Path(str(resources.files("lerobot_chopsticks") / "configs"))
 # The agents the ensemble combines (paper Sec. II-C): BC+ObjC+Noise near the data, else k-NN+ObjC.
 ENSEMBLE_AGENTS = ("bc_objc_noise", "knn_objc")
+# The BC of each ensemble beside Table I; its k-NN is knn_objc, as in the paper's.
+EXTRA_ENSEMBLES = {"ensemble_dart": "bc_objc_dart", "ensemble_dagger": "bc_objc_dagger"}
+# LeRobot's policies: they train for Scale.chunk_steps.
+LEROBOT_POLICIES = ("act", "diffusion")
+# DART's noise in the executed actions: std of the tip position (m) and of the opening (rad).
+DART_NOISE = (0.002, 0.01)
 
 
 @dataclass(frozen=True)
@@ -54,6 +67,8 @@ class Scale:
     episode_length: int  # evaluation time limit, steps at 100 Hz
     trials: int  # grid trials per row and object (25 visit every cell once)
     noise_gym: str  # size preset of the noise_gym experiment (lerobot_chopsticks.noise_gym.PRESETS)
+    dagger_rounds: int  # DAgger rounds after round 0 (--extra_agents=[dagger])
+    dagger_episodes: int  # agent rollouts labelled per DAgger round
 
 
 SCALES = {
@@ -66,6 +81,8 @@ SCALES = {
         episode_length=1500,
         trials=100,
         noise_gym="full",
+        dagger_rounds=3,
+        dagger_episodes=50,
     ),
     # Every row and object, few demonstrations and training steps: minutes, not hours.
     "quick": Scale(
@@ -75,9 +92,20 @@ SCALES = {
         episode_length=1000,
         trials=25,
         noise_gym="quick",
+        dagger_rounds=1,
+        dagger_episodes=10,
     ),
     # The test suite's end-to-end run: seconds per stage.
-    "tiny": Scale(demos=2, bc_steps=20, chunk_steps=2, episode_length=150, trials=2, noise_gym="tiny"),
+    "tiny": Scale(
+        demos=2,
+        bc_steps=20,
+        chunk_steps=2,
+        episode_length=150,
+        trials=2,
+        noise_gym="tiny",
+        dagger_rounds=1,
+        dagger_episodes=1,
+    ),
 }
 
 
@@ -95,7 +123,7 @@ class ReproduceConfig:
     configs: Path = CONFIGS_DIR
     # leave out stage 5 (noise injection on the paper's MuJoCo tasks)
     skip_noise_gym: bool = False
-    # LeRobot's policies to train and evaluate beside Table I, e.g. '[act,diffusion]'
+    # rows beside Table I: act, diffusion (LeRobot's), dart, dagger; e.g. '[dart,dagger]'
     extra_agents: list[str] = field(default_factory=list)
 
     def __post_init__(self):
@@ -119,13 +147,52 @@ def pretrained_path(out: Path, agent: str, obj: str) -> Path:
     return policy_dir(out, agent, obj) / "checkpoints" / "last" / "pretrained_model"
 
 
+def dart_dir(out: Path, obj: str) -> Path:
+    return out / "data_dart" / obj
+
+
+def dagger_dir(out: Path, obj: str, round_index: int) -> Path:
+    """The aggregate DAgger round ``round_index`` trains on; round 0's is the demonstrations."""
+    return dataset_dir(out, obj) if round_index == 0 else out / "data_dagger" / obj / f"round_{round_index}"
+
+
+def dagger_agent(round_index: int, rounds: int) -> str:
+    """The agent of a DAgger round: the run's BC+ObjC for round 0, the row's agent for the last."""
+    if round_index == 0:
+        return "bc_objc"
+    return "bc_objc_dagger" if round_index == rounds else f"bc_objc_dagger_round{round_index}"
+
+
+def training_source(out: Path, agent: str, obj: str, scale: Scale) -> tuple[str, Path]:
+    """The config (``configs/<name>.json``) and the dataset ``agent`` trains on: the demonstrations,
+    but for DART's BC (the DART demonstrations) and the DAgger rounds (their aggregates)."""
+    if agent == "bc_objc_dart":
+        return "bc_objc", dart_dir(out, obj)
+    rounds = {dagger_agent(r, scale.dagger_rounds): r for r in range(1, scale.dagger_rounds + 1)}
+    if agent in rounds:
+        return "bc_objc", dagger_dir(out, obj, rounds[agent])
+    return agent, dataset_dir(out, obj)
+
+
+def expert_labels(out: Path, row: str, obj: str, scale: Scale) -> int:
+    """Frames (expert labels) the BC or policy of ``row`` trained on."""
+    root = training_source(out, EXTRA_ENSEMBLES.get(row, row), obj, scale)[1]
+    return json.loads((root / "meta" / "info.json").read_text())["total_frames"]
+
+
 # --------------------------------------------------------------------------------------- stages
-def collect(out: Path, obj: str, scale: Scale, workers: int) -> dict:
-    """Expert demonstrations of ``obj`` (what ``lerobot-chopsticks collect`` does, with its defaults)."""
+def collect(
+    out: Path, obj: str, scale: Scale, workers: int, dart_noise: tuple[float, float] | None = None
+) -> dict:
+    """Expert demonstrations of ``obj`` (what ``lerobot-chopsticks collect`` does, with its defaults);
+    with ``dart_noise``, DART's into ``dart_dir``."""
     from lerobot_chopsticks.data.collect import CollectEnvConfig, collect_dataset
 
+    root = dataset_dir(out, obj) if dart_noise is None else dart_dir(out, obj)
     env_cfg = CollectEnvConfig(task=obj)
-    result = collect_dataset(env_cfg, scale.demos, dataset_dir(out, obj), f"local/chopsticks_{obj}", workers)
+    result = collect_dataset(
+        env_cfg, scale.demos, root, f"local/chopsticks_{obj}", workers, dart_noise=dart_noise
+    )
     print(result.report())
     print(result.holds())
     return {"demos": scale.demos}
@@ -157,14 +224,15 @@ def lerobot_train_args(
 
 
 def train_args(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> list[str]:
-    """The ``lerobot-train`` arguments of one agent (of Table I, or ACT / Diffusion) on one object."""
+    """The ``lerobot-train`` arguments of one agent (of Table I, or beside it) on one object."""
+    config, data = training_source(out, agent, obj, scale)
     return lerobot_train_args(
-        configs / f"{agent}.json",
-        dataset_dir(out, obj),
+        configs / f"{config}.json",
+        data,
         f"local/chopsticks_{obj}",
         policy_dir(out, agent, obj),
         f"{agent}_{obj}",
-        scale.chunk_steps if agent in EXTRA_AGENTS else scale.bc_steps,
+        scale.chunk_steps if agent in LEROBOT_POLICIES else scale.bc_steps,
     )
 
 
@@ -193,28 +261,35 @@ def run_lerobot_train(args: list[str], log: Path, checkpoint: Path) -> dict:
     return {"command": "lerobot-train " + " ".join(args)}
 
 
-def assemble_ensemble(out: Path, obj: str, configs: Path) -> dict:
-    """The Ensemble row of ``obj``: ``ensemble.json``'s policy over the finished bc_objc_noise and
-    knn_objc agents of ``obj``, saved as lerobot-train saves a checkpoint (lerobot-eval loads it).
+def assemble_ensemble(
+    out: Path, obj: str, configs: Path, agents: tuple[str, str] = ENSEMBLE_AGENTS, name: str = "ensemble"
+) -> dict:
+    """The Ensemble row ``name`` of ``obj``: ``ensemble.json``'s policy over the finished BC and
+    k-NN ``agents`` of ``obj``, saved as lerobot-train saves a checkpoint (lerobot-eval loads it).
 
-    The paper's ensemble combines those two agents; lerobot-train of ensemble.json would train
-    the same BC network bit for bit (same config, seed and data) and index the same frames.
+    The paper's ensemble combines bc_objc_noise and knn_objc; lerobot-train of ensemble.json would
+    train the same BC network bit for bit (same config, seed and data) and index the same frames.
+    The ensembles beside Table I take their BC's own settings (BC+ObjC's, without noise) instead of
+    ensemble.json's.
     """
     import draccus
     from lerobot.configs import PreTrainedConfig
     from lerobot.policies import make_pre_post_processors
 
     from lerobot_chopsticks.policies.bc_knn_ensemble.modeling_bc_knn_ensemble import BCKnnEnsemblePolicy
+    from lerobot_chopsticks.policies.common.settings import BCSettings
     from lerobot_chopsticks.policies.knn.modeling_knn import KnnPolicy
     from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import NoiseBCPolicy
 
     config_path = configs / "ensemble.json"
-    bc_path, knn_path = (pretrained_path(out, agent, obj) for agent in ENSEMBLE_AGENTS)
-    target = pretrained_path(out, "ensemble", obj)
-    with output_to(out / "logs" / f"train_ensemble_{obj}.log"):
+    bc_path, knn_path = (pretrained_path(out, agent, obj) for agent in agents)
+    target = pretrained_path(out, name, obj)
+    with output_to(out / "logs" / f"train_{name}_{obj}.log"):
         print(f"the ensemble of {config_path}: BC {bc_path}, k-NN {knn_path}", flush=True)
         config = draccus.decode(PreTrainedConfig, json.loads(config_path.read_text())["policy"])
         bc, knn = NoiseBCPolicy.from_pretrained(bc_path), KnnPolicy.from_pretrained(knn_path)
+        if name != "ensemble":
+            config.bc = replace(config.bc, **{f.name: getattr(bc.config, f.name) for f in fields(BCSettings)})
         ensemble = BCKnnEnsemblePolicy.from_agents(config, bc, knn)
         ensemble.save_pretrained(target)  # calibrates alpha
         for processor in make_pre_post_processors(ensemble.config):
@@ -239,7 +314,25 @@ def evaluate(out: Path, row: str, obj: str, scale: Scale) -> dict:
     return {"success_rate": result.success_rate}
 
 
-def report(out: Path, rows: list[str]) -> str:
+def dagger_round(out: Path, obj: str, round_index: int, scale: Scale) -> dict:
+    """DAgger round ``round_index`` of ``obj``: the previous round's agent rolled out and labelled."""
+    from lerobot_chopsticks.reproduce.dagger import aggregate
+
+    previous = dagger_agent(round_index - 1, scale.dagger_rounds)
+    with output_to(out / "logs" / f"dagger_{obj}_round{round_index}.log"):
+        return aggregate(
+            obj,
+            pretrained_path(out, previous, obj),
+            dagger_dir(out, obj, round_index - 1),
+            dagger_dir(out, obj, round_index),
+            f"local/chopsticks_{obj}",
+            round_index,
+            scale.dagger_episodes,
+            scale.episode_length,
+        )
+
+
+def report(out: Path, rows: list[str], scale: Scale) -> str:
     """Table I, the heatmaps and Fig. 4 of the evaluations of ``rows``."""
     from lerobot.datasets import LeRobotDataset
     from lerobot.utils.constants import OBS_STATE
@@ -250,7 +343,9 @@ def report(out: Path, rows: list[str]) -> str:
         row: {obj: json.loads((out / "eval" / row / f"{obj}.json").read_text()) for obj in OBJECTS}
         for row in rows
     }
-    markdown = write_table(results, out)
+    beside = [row for row in rows if row in dict(EXTRA_ROWS)]
+    labels = {row: {obj: expert_labels(out, row, obj, scale) for obj in OBJECTS} for row in beside}
+    markdown = write_table(results, out, labels)
     plot_heatmaps(results, out / "heatmaps.png")
     demo_states = {
         obj: LeRobotDataset(
@@ -284,38 +379,73 @@ def run(cfg: ReproduceConfig) -> int:
     stages = Stages(out)
     start = time.perf_counter()
 
+    extra = cfg.extra_agents
     for obj in OBJECTS:
         stages.run(
             f"collect:{obj}", lambda obj=obj: collect(out, obj, scale, cfg.workers), [dataset_dir(out, obj)]
         )
+        if "dart" in extra:
+            stages.run(
+                f"collect_dart:{obj}",
+                lambda obj=obj: collect(out, obj, scale, cfg.workers, DART_NOISE),
+                [dart_dir(out, obj)],
+            )
 
     # One pool for everything after the collection; a job starts once what it reads is done.
     # noise_gym, the longest job and independent of the rest, goes first.
     noise_jobs = (
         [] if cfg.skip_noise_gym else [Job("noise_gym", noise_gym, (out, scale), (out / "noise_gym",))]
     )
+    trained = [a for a in AGENTS if a != "ensemble"]
+    trained += [a for a in LEROBOT_POLICIES if a in extra] + (["bc_objc_dart"] if "dart" in extra else [])
     train_jobs = [  # an interrupted training restarts from scratch
         Job(f"train:{a}:{o}", train, (out, a, o, scale, cfg.configs), (policy_dir(out, a, o),))
-        for a in (*(a for a in AGENTS if a != "ensemble"), *cfg.extra_agents)
+        for a in trained
         for o in OBJECTS
     ]
+    rounds = scale.dagger_rounds if "dagger" in extra else 0
+    for o in OBJECTS:
+        for r in range(1, rounds + 1):
+            agent, previous = dagger_agent(r, rounds), dagger_agent(r - 1, rounds)
+            train_jobs += [
+                Job(
+                    f"dagger:{o}:{r}",
+                    dagger_round,
+                    (out, o, r, scale),
+                    (dagger_dir(out, o, r),),
+                    (f"train:{previous}:{o}",),
+                ),
+                Job(
+                    f"train:{agent}:{o}",
+                    train,
+                    (out, agent, o, scale, cfg.configs),
+                    (policy_dir(out, agent, o),),
+                    (f"dagger:{o}:{r}",),
+                ),
+            ]
+    ensembles = {"ensemble": ENSEMBLE_AGENTS[0]}
+    ensembles |= {e: bc for e, bc in EXTRA_ENSEMBLES.items() if any(e in EXTRA_AGENTS[a] for a in extra)}
     ensemble_jobs = [
         Job(
-            f"train:ensemble:{o}",
+            f"train:{name}:{o}",
             assemble_ensemble,
-            (out, o, cfg.configs),
-            (policy_dir(out, "ensemble", o),),
-            tuple(f"train:{a}:{o}" for a in ENSEMBLE_AGENTS),
+            (out, o, cfg.configs, (bc, ENSEMBLE_AGENTS[1]), name),
+            (policy_dir(out, name, o),),
+            (f"train:{bc}:{o}", f"train:{ENSEMBLE_AGENTS[1]}:{o}"),
         )
+        for name, bc in ensembles.items()
         for o in OBJECTS
     ]
-    rows = [*(row for row, _ in ROWS), *cfg.extra_agents]
+    rows = [
+        *(row for row, _ in ROWS),
+        *(row for row, _ in EXTRA_ROWS if any(row in EXTRA_AGENTS[a] for a in extra)),
+    ]
     eval_jobs = [
         Job(
             f"eval:{row}:{o}",
             evaluate,
             (out, row, o, scale),
-            after=(f"train:{row}:{o}",) if row in (*AGENTS, *EXTRA_AGENTS) else (),
+            after=() if row in ("expert", "replay") else (f"train:{row}:{o}",),
         )
         for row in rows
         for o in OBJECTS
@@ -326,7 +456,7 @@ def run(cfg: ReproduceConfig) -> int:
     report_record = stages.record("report")
     if report_record.is_file() and json.loads(report_record.read_text()).get("rows") != rows:
         report_record.unlink()  # a report of other rows (extra agents added or left out)
-    stages.run("report", lambda: {"rows": rows, "table": report(out, rows)})
+    stages.run("report", lambda: {"rows": rows, "table": report(out, rows, scale)})
     print(
         f"\nTable I (success %, simulation / paper), {cfg.scale} scale, {time.perf_counter() - start:.0f} s:\n"
     )

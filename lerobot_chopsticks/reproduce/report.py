@@ -29,10 +29,25 @@ ROWS: tuple[tuple[str, str], ...] = (
     ("ensemble", "Ensemble"),
 )
 AGENTS = tuple(key for key, _ in ROWS if key not in ("expert", "replay"))
-# LeRobot's own policies, trained and evaluated as Table I's agents when asked for
-# (``reproduce --extra_agents``); not the paper's, so reported beside its table, not in it.
-EXTRA_ROWS: tuple[tuple[str, str], ...] = (("act", "ACT"), ("diffusion", "Diffusion Policy"))
-EXTRA_AGENTS = tuple(key for key, _ in EXTRA_ROWS)
+# Rows beside Table I, not in it (not the paper's), trained and evaluated as its agents when asked
+# for (``reproduce --extra_agents``): LeRobot's own policies, and BC+ObjC with the remedies the
+# paper could not run on hardware (DART's noisy demonstrations, DAgger's expert labels on the
+# agent's own states), each also as the BC of an ensemble with k-NN+ObjC.
+EXTRA_ROWS: tuple[tuple[str, str], ...] = (
+    ("act", "ACT"),
+    ("diffusion", "Diffusion Policy"),
+    ("bc_objc_dart", "BC+ObjC+DART"),
+    ("ensemble_dart", "Ensemble, DART's BC"),
+    ("bc_objc_dagger", "BC+ObjC+DAgger"),
+    ("ensemble_dagger", "Ensemble, DAgger's BC"),
+)
+# ``--extra_agents`` values and the rows each adds.
+EXTRA_AGENTS: dict[str, tuple[str, ...]] = {
+    "act": ("act",),
+    "diffusion": ("diffusion",),
+    "dart": ("bc_objc_dart", "ensemble_dart"),
+    "dagger": ("bc_objc_dagger", "ensemble_dagger"),
+}
 # Table I of Ke et al. (ICRA 2021): success (%) over 25 trials on the real robot.
 PAPER_TABLE_I: dict[str, dict[str, float]] = {
     "expert": {"cube": 100, "ball20": 80, "ball14": 68, "all": 82.7},
@@ -75,24 +90,31 @@ def pooled(results: dict[str, dict[str, dict]], key: str, first: int | None = No
     return [ok for obj in OBJECTS for ok in results[key][obj]["successes"][:first]]
 
 
-def table_rows(results: dict[str, dict[str, dict]], first: int | None = None, rows_of=ROWS) -> list[dict]:
+def table_rows(
+    results: dict[str, dict[str, dict]],
+    first: int | None = None,
+    rows_of=ROWS,
+    labels: dict[str, dict[str, int]] | None = None,
+) -> list[dict]:
     """One row per agent of ``rows_of``: our success per object and pooled (over the first
-    ``first`` trials of each object if given), with 95 % intervals and trial counts, and the
-    paper's beside (None for a row the paper does not have)."""
+    ``first`` trials of each object if given), with 95 % intervals and trial counts, the paper's
+    beside (None for a row the paper does not have) and, given ``labels``, the expert labels
+    (frames) each row's agent trained on per object."""
     rows = []
     for key, label in rows_of:
         trials = {obj: results[key][obj]["successes"][:first] for obj in OBJECTS}
         trials["all"] = pooled(results, key, first)
-        rows.append(
-            {
-                "agent": key,
-                "label": label,
-                "sim": {c: 100.0 * float(np.mean(t)) for c, t in trials.items()},
-                "ci95": {c: wilson(sum(t), len(t)) for c, t in trials.items()},
-                "trials": {c: len(t) for c, t in trials.items()},
-                "paper": PAPER_TABLE_I.get(key),
-            }
-        )
+        row = {
+            "agent": key,
+            "label": label,
+            "sim": {c: 100.0 * float(np.mean(t)) for c, t in trials.items()},
+            "ci95": {c: wilson(sum(t), len(t)) for c, t in trials.items()},
+            "trials": {c: len(t) for c, t in trials.items()},
+            "paper": PAPER_TABLE_I.get(key),
+        }
+        if labels is not None:
+            row["labels"] = labels[key]
+        rows.append(row)
     return rows
 
 
@@ -117,6 +139,8 @@ def table_markdown(rows: list[dict], intervals: bool = False) -> str:
     ``intervals``, ours with its 95 % interval."""
     paper = " / paper" if rows[0]["paper"] else ""
     header = ["Method", *(f"{objects.OBJECTS[c].label} sim{paper}" for c in OBJECTS), f"All sim{paper}"]
+    if "labels" in rows[0]:
+        header.append("expert labels, " + " / ".join(OBJECTS))
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
         cells = []
@@ -125,6 +149,8 @@ def table_markdown(rows: list[dict], intervals: bool = False) -> str:
             if intervals:
                 ours += " [{:.0f}, {:.0f}]".format(*row["ci95"][c])
             cells.append(f"{ours} / {row['paper'][c]:g}" if paper else ours)
+        if "labels" in row:
+            cells.append(" / ".join(f"{row['labels'][c]:,}".replace(",", " ") for c in OBJECTS))
         lines.append("| " + " | ".join([row["label"], *cells]) + " |")
     return "\n".join(lines) + "\n"
 
@@ -144,46 +170,46 @@ def extra_rows(results: dict[str, dict[str, dict]]) -> tuple[tuple[str, str], ..
     return tuple((key, label) for key, label in EXTRA_ROWS if key in results)
 
 
-def write_table(results: dict[str, dict[str, dict]], out_dir: Path) -> str:
-    """Write table_1.md and table_1.json (first pass, every trial, the claims, and LeRobot's
-    policies beside if evaluated); return the markdown."""
+def write_table(
+    results: dict[str, dict[str, dict]], out_dir: Path, labels: dict[str, dict[str, int]] | None = None
+) -> str:
+    """Write table_1.md and table_1.json (first pass, every trial, the claims, and the rows beside
+    Table I if evaluated, with the expert ``labels`` each row's agent trained on); return the markdown."""
     extras = extra_rows(results)
     n = min(len(results[key][obj]["successes"]) for key, _ in (*ROWS, *extras) for obj in OBJECTS)
-    first_pass = table_rows(results, first=PAPER_TRIALS)
-    parts = [
-        f"Success (%), simulation / paper, the first {min(n, PAPER_TRIALS)} trials per object (the paper's protocol):\n\n",
-        table_markdown(first_pass),
-    ]
-    every = None
-    if n > PAPER_TRIALS:
-        every = table_rows(results)
-        parts += [
-            f"\nEvery trial ({n} per object), with 95 % Wilson intervals:\n\n",
-            table_markdown(every, True),
-        ]
+
+    def passes(title: str, rows_of, labels=None) -> tuple[dict, list[str]]:
+        """The first pass and, with more trials, every trial: as JSON rows and as markdown."""
+        first = table_rows(results, PAPER_TRIALS, rows_of, labels)
+        json_rows = {"first_pass": first, "every_trial": None}
+        parts = [title.format(first=min(n, PAPER_TRIALS)), table_markdown(first)]
+        if n > PAPER_TRIALS:
+            json_rows["every_trial"] = table_rows(results, rows_of=rows_of, labels=labels)
+            parts += [
+                f"\nEvery trial ({n} per object), with 95 % Wilson intervals:\n\n",
+                table_markdown(json_rows["every_trial"], True),
+            ]
+        return json_rows, parts
+
+    table, parts = passes(
+        "Success (%), simulation / paper, the first {first} trials per object (the paper's protocol):\n\n",
+        ROWS,
+    )
     tests = claim_tests(results)
     parts += ["\nThe paper's claims, every trial pooled over the objects:\n\n", claims_markdown(tests)]
     beside = {}
     if extras:
-        beside = {"first_pass": table_rows(results, PAPER_TRIALS, extras), "every_trial": None}
-        parts += [
-            "\nLeRobot's policies (not in the paper), the same demonstrations and trials; "
-            f"success (%), the first {min(n, PAPER_TRIALS)} trials per object:\n\n",
-            table_markdown(beside["first_pass"]),
-        ]
-        if n > PAPER_TRIALS:
-            beside["every_trial"] = table_rows(results, rows_of=extras)
-            parts += [
-                f"\nLeRobot's policies, every trial ({n} per object), with 95 % Wilson intervals:\n\n",
-                table_markdown(beside["every_trial"], True),
-            ]
+        beside, beside_parts = passes(
+            "\nBeside Table I (not in the paper), the same trials; each ensemble's k-NN is k-NN+ObjC on the "
+            "demonstrations. Success (%), the first {first} trials per object:\n\n",
+            extras,
+            labels,
+        )
+        parts += beside_parts
     markdown = "".join(parts)
     (out_dir / "table_1.md").write_text(markdown)
     (out_dir / "table_1.json").write_text(
-        json.dumps(
-            {"first_pass": first_pass, "every_trial": every, "claims": tests, "lerobot_policies": beside},
-            indent=2,
-        )
+        json.dumps({**table, "claims": tests, "beside_table_1": beside}, indent=2)
     )
     return markdown
 
