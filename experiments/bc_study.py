@@ -737,6 +737,9 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=4, help="DAgger rounds")
     p.add_argument("--round-episodes", type=int, default=50, help="DAgger rollouts per round")
     p.add_argument("--aggregate-steps", type=int, default=None, help="dagger: first N steps per rollout")
+    p.add_argument(
+        "--demo-share", type=float, default=None, help="dagger: share of each batch from the demonstrations"
+    )
     p.add_argument("--no-model-error", action="store_true")
     p.add_argument("--residual", action="store_true", help="BCSettings.residual_pose")
     p.add_argument("--opening-eta", type=float, default=None, help="BCSettings.opening_noise_eta")
@@ -899,8 +902,17 @@ def main() -> None:
         env = ChopsticksEnv(args.task, placement="random", **env_kw)
         rounds = []
         seed = DAGGER_START_SEED
+        n_demos = len(states)
         for r in range(args.rounds + 1):
-            net = fit(states, labels)
+            weights = None
+            if args.demo_share is not None and len(states) > n_demos:
+                # Each batch draws this share from the demonstrations, the rest from the rollouts.
+                weights = np.where(
+                    np.arange(len(states)) < n_demos,
+                    args.demo_share / n_demos,
+                    (1 - args.demo_share) / (len(states) - n_demos),
+                )
+            net = fit(states, labels, weights)
             if args.save:
                 torch.save(net.state_dict(), args.save.with_name(f"{args.save.stem}_round{r}.pt"))
             learner = Learner(net, args.frame)
