@@ -216,6 +216,19 @@ def test_unfinished_jobs_start_from_cleared_outputs_and_finished_ones_are_skippe
     assert stages.done("job:todo")
 
 
+def test_a_stage_done_from_other_inputs_runs_again(tmp_path):
+    from lerobot_chopsticks.reproduce.jobs import Stages
+
+    stages, calls = Stages(tmp_path), []
+    assert stages.run("report", lambda: calls.append(1), inputs={"rows": ["a"]})
+    assert not stages.run("report", lambda: calls.append(2), inputs={"rows": ["a"]})
+    assert stages.run("report", lambda: calls.append(3), inputs={"rows": ["a", "b"]})
+    assert calls == [1, 3] and json.loads(stages.record("report").read_text())["inputs"] == {
+        "rows": ["a", "b"]
+    }
+    assert stages.run("collect", dict) and not stages.run("collect", dict)  # no inputs: done once
+
+
 def test_a_job_waits_for_the_stages_it_comes_after(tmp_path):
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor

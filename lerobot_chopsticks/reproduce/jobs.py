@@ -42,15 +42,22 @@ class Stages:
         tmp.write_text(json.dumps({"stage": name, "seconds": round(seconds, 1), **details}, indent=2))
         tmp.replace(self.record(name))
 
-    def run(self, name: str, fn: Callable[[], dict | None], outputs: Iterable[Path] = ()) -> bool:
+    def run(
+        self,
+        name: str,
+        fn: Callable[[], dict | None],
+        outputs: Iterable[Path] = (),
+        inputs: dict | None = None,
+    ) -> bool:
         """Run ``fn`` in this process unless ``name`` is done; its ``outputs`` are cleared first.
+        ``inputs`` (JSON) are kept in the record: a stage done from other inputs is run again.
         True if it ran."""
-        if self.done(name):
+        if self.done(name) and json.loads(self.record(name).read_text()).get("inputs") == inputs:
             return False
         _clear(outputs)
         start = time.perf_counter()
         details = fn() or {}
-        self.finish(name, time.perf_counter() - start, **details)
+        self.finish(name, time.perf_counter() - start, **details, **({"inputs": inputs} if inputs else {}))
         return True
 
 

@@ -453,10 +453,8 @@ def run(cfg: ReproduceConfig) -> int:
     with worker_pool(cfg.workers) as pool:
         run_jobs(pool, stages, noise_jobs + train_jobs + ensemble_jobs + eval_jobs, "train, evaluate")
 
-    report_record = stages.record("report")
-    if report_record.is_file() and json.loads(report_record.read_text()).get("rows") != rows:
-        report_record.unlink()  # a report of other rows (extra agents added or left out)
-    stages.run("report", lambda: {"rows": rows, "table": report(out, rows, scale)})
+    # Redone when its rows change (extra agents added or left out).
+    stages.run("report", lambda: {"table": report(out, rows, scale)}, inputs={"rows": rows})
     print(
         f"\nTable I (success %, simulation / paper), {cfg.scale} scale, {time.perf_counter() - start:.0f} s:\n"
     )
