@@ -8,7 +8,8 @@ from lerobot.datasets import LeRobotDataset
 from lerobot_chopsticks.cli import main
 from lerobot_chopsticks.data.trajectory import dagger_source
 from lerobot_chopsticks.data.writer import read_episode_infos
-from lerobot_chopsticks.reproduce.dagger import data_dir, relabelled, repo_id, round_seed
+from lerobot_chopsticks.reproduce.aggregate import relabelled, round_seed
+from lerobot_chopsticks.reproduce.dagger import data_dir, repo_id
 from lerobot_chopsticks.sim.expert import ScriptedExpert
 
 LENGTH = 40  # steps per rollout: the barely trained agent never succeeds, so each runs to the end

@@ -26,7 +26,7 @@ trials (added to a finished run, only their stages and the report run):
   actions, the expert's clean ones recorded) and BC+ObjC (``configs/bc_objc.json``) trains on them.
 - ``dagger``: ``Scale.dagger_rounds`` rounds from the run's BC+ObjC (round 0): ``dagger:<object>:r``
   rolls out the agent of round r-1 and appends its states, labelled by the expert, to the
-  aggregate (:func:`.dagger.aggregate`); BC+ObjC trains on it from scratch.
+  aggregate (:func:`.aggregate.aggregate`); BC+ObjC trains on it from scratch.
 - each of the two also as the BC of an ensemble with k-NN+ObjC (``configs/ensemble.json``).
 """
 
@@ -316,7 +316,7 @@ def evaluate(out: Path, row: str, obj: str, scale: Scale) -> dict:
 
 def dagger_round(out: Path, obj: str, round_index: int, scale: Scale) -> dict:
     """DAgger round ``round_index`` of ``obj``: the previous round's agent rolled out and labelled."""
-    from lerobot_chopsticks.reproduce.dagger import aggregate
+    from lerobot_chopsticks.reproduce.aggregate import aggregate
 
     previous = dagger_agent(round_index - 1, scale.dagger_rounds)
     with output_to(out / "logs" / f"dagger_{obj}_round{round_index}.log"):
