@@ -70,7 +70,7 @@ def main() -> None:
             "failed": float(np.median(heading[failed])),
         },
         "by_heading": bins,
-        "by_signed_heading": by(np.array(signed), SIGNED_HEADING_BINS_DEG, "heading_deg"),
+        "by_signed_heading": by(signed, SIGNED_HEADING_BINS_DEG, "heading_deg"),
         "by_object_y": by(object_y, OBJECT_Y_BINS, "object_y_m"),
     }
     report(result, args.out)

@@ -13,8 +13,22 @@ from lerobot_chopsticks.cli import main
 from lerobot_chopsticks.reproduce.report import OBJECTS, ROWS
 
 
-def run_tiny(out):
-    return main(["reproduce", "--scale=tiny", f"--output_dir={out}", "--workers=1", "--skip_noise_gym=true"])
+def run_tiny(out, *flags):
+    return main(
+        ["reproduce", "--scale=tiny", f"--output_dir={out}", "--workers=1", "--skip_noise_gym=true", *flags]
+    )
+
+
+def rerun_records(out, *flags) -> list[str]:
+    """Run the tiny pipeline on ``out`` again (with ``flags``); the stage records it wrote."""
+
+    def stamps():
+        return {p.name: p.stat().st_mtime_ns for p in (out / "stages").glob("*.json")}
+
+    before = stamps()
+    assert run_tiny(out, *flags) == 0
+    after = stamps()
+    return sorted(name for name in after if after[name] != before.get(name))
 
 
 @pytest.fixture(scope="module")
@@ -43,13 +57,10 @@ def test_tiny_run_writes_table_1_with_every_row_and_object(tiny_run):
 def test_a_resumed_run_skips_finished_stages(tiny_run):
     records = sorted((tiny_run / "stages").glob("*.json"))
     assert len(records) == len(OBJECTS) * (1 + 6 + len(ROWS)) + 1  # collect, train, eval, report
-    before = {p.name: p.stat().st_mtime_ns for p in records}
     # Lose one evaluation (as if the run had died there) and the report after it.
     (tiny_run / "stages" / "eval__bc_objc__ball14.json").unlink()
     (tiny_run / "stages" / "report.json").unlink()
-    assert run_tiny(tiny_run) == 0
-    after = {p.name: p.stat().st_mtime_ns for p in (tiny_run / "stages").glob("*.json")}
-    rerun = sorted(name for name in after if after[name] != before.get(name))
+    rerun = rerun_records(tiny_run)
     assert rerun == ["eval__bc_objc__ball14.json", "report.json"]
 
 
@@ -100,11 +111,7 @@ def test_the_ensemble_is_its_two_agents_and_lerobot_eval_runs_it(tiny_run, tmp_p
 def test_lerobot_policies_added_to_a_finished_run_are_trained_evaluated_and_reported_beside(tiny_run):
     import matplotlib.pyplot as plt
 
-    before = {p.name: p.stat().st_mtime_ns for p in (tiny_run / "stages").glob("*.json")}
-    args = ["reproduce", "--scale=tiny", f"--output_dir={tiny_run}", "--workers=1", "--skip_noise_gym=true"]
-    assert main([*args, "--extra_agents=[act,diffusion]"]) == 0
-    after = {p.name: p.stat().st_mtime_ns for p in (tiny_run / "stages").glob("*.json")}
-    rerun = sorted(name for name in after if after[name] != before.get(name))
+    rerun = rerun_records(tiny_run, "--extra_agents=[act,diffusion]")
     new = [f"{s}__{a}__{o}.json" for s in ("eval", "train") for a in ("act", "diffusion") for o in OBJECTS]
     assert rerun == sorted([*new, "report.json"])
     train = json.loads((tiny_run / "stages" / "train__act__cube.json").read_text())["command"]
@@ -116,7 +123,7 @@ def test_lerobot_policies_added_to_a_finished_run_are_trained_evaluated_and_repo
     # Two more rows of maps, 2 inches each at 110 dpi.
     assert plt.imread(tiny_run / "heatmaps.png").shape[0] == 110 * 2 * (len(ROWS) + 2)
     # Left out again, the report is of Table I's rows alone.
-    assert main(args) == 0
+    assert run_tiny(tiny_run) == 0
     assert json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"] == {}
 
 
@@ -124,11 +131,7 @@ def test_lerobot_policies_added_to_a_finished_run_are_trained_evaluated_and_repo
 def test_dart_and_dagger_rows_train_bc_objc_on_their_own_data_and_are_reported_with_their_labels(tiny_run):
     from lerobot.datasets import LeRobotDataset
 
-    before = {p.name: p.stat().st_mtime_ns for p in (tiny_run / "stages").glob("*.json")}
-    args = ["reproduce", "--scale=tiny", f"--output_dir={tiny_run}", "--workers=1", "--skip_noise_gym=true"]
-    assert main([*args, "--extra_agents=[dart,dagger]"]) == 0
-    after = {p.name: p.stat().st_mtime_ns for p in (tiny_run / "stages").glob("*.json")}
-    rerun = sorted(name for name in after if after[name] != before.get(name))
+    rerun = rerun_records(tiny_run, "--extra_agents=[dart,dagger]")
     rows = ("bc_objc_dart", "ensemble_dart", "bc_objc_dagger", "ensemble_dagger")
     new = [f"{s}__{a}__{o}.json" for s in ("eval", "train") for a in rows for o in OBJECTS]
     new += [f"collect_dart__{o}.json" for o in OBJECTS] + [f"dagger__{o}__1.json" for o in OBJECTS]

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from lerobot_chopsticks.reproduce.aggregate import ROUND_SEEDS, aggregate
 from lerobot_chopsticks.reproduce.jobs import Stages, worker_pool
-from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, SCALES
+from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, SCALES, dataset_frames
 
 SETTINGS = "dagger.json"  # the run's settings in DIR; a rerun must match them (but rounds)
 
@@ -84,7 +84,7 @@ def demos(out: Path, cfg: DaggerConfig) -> dict:
         print(result.holds())
     else:
         shutil.copytree(cfg.demos, target)
-    return {"labels": _labels(target)}
+    return {"labels": dataset_frames(target)}
 
 
 def train(out: Path, cfg: DaggerConfig, round_index: int, pool: ProcessPoolExecutor) -> dict:
@@ -115,10 +115,6 @@ def rollout(out: Path, cfg: DaggerConfig, round_index: int) -> dict:
         cfg.episodes_per_round,
         cfg.episode_length,
     )
-
-
-def _labels(root: Path) -> int:
-    return json.loads((root / "meta" / "info.json").read_text())["total_frames"]
 
 
 # --------------------------------------------------------------------------------------- driver
@@ -178,7 +174,7 @@ def run(cfg: DaggerConfig) -> int:
     with worker_pool(1) as pool:
         stages.run("demos", lambda: demos(out, cfg), [data_dir(out, 0)])
         stages.run("train:0", lambda: train(out, cfg, 0, pool), [out / "train" / "round_0"])
-        print(f"round 0: {_labels(data_dir(out, 0))} labels (demonstrations)", flush=True)
+        print(f"round 0: {dataset_frames(data_dir(out, 0))} labels (demonstrations)", flush=True)
         for r in range(1, cfg.rounds + 1):
             stages.run(f"rollout:{r}", lambda r=r: rollout(out, cfg, r), [data_dir(out, r)])
             stages.run(f"train:{r}", lambda r=r: train(out, cfg, r, pool), [out / "train" / f"round_{r}"])

@@ -147,6 +147,11 @@ def pretrained_path(out: Path, agent: str, obj: str) -> Path:
     return policy_dir(out, agent, obj) / "checkpoints" / "last" / "pretrained_model"
 
 
+def dataset_frames(root: Path) -> int:
+    """Frames of the LeRobotDataset at ``root`` (its meta/info.json)."""
+    return json.loads((root / "meta" / "info.json").read_text())["total_frames"]
+
+
 def dart_dir(out: Path, obj: str) -> Path:
     return out / "data_dart" / obj
 
@@ -176,8 +181,7 @@ def training_source(out: Path, agent: str, obj: str, scale: Scale) -> tuple[str,
 
 def expert_labels(out: Path, row: str, obj: str, scale: Scale) -> int:
     """Frames (expert labels) the BC or policy of ``row`` trained on."""
-    root = training_source(out, EXTRA_ENSEMBLES.get(row, row), obj, scale)[1]
-    return json.loads((root / "meta" / "info.json").read_text())["total_frames"]
+    return dataset_frames(training_source(out, EXTRA_ENSEMBLES.get(row, row), obj, scale)[1])
 
 
 # --------------------------------------------------------------------------------------- stages
@@ -209,8 +213,7 @@ def lerobot_train_args(
     """
     config = json.loads(config_path.read_text())
     if config["policy"]["type"] == "knn":
-        frames = json.loads((dataset_root / "meta" / "info.json").read_text())["total_frames"]
-        steps = -(-frames // config["batch_size"])
+        steps = -(-dataset_frames(dataset_root) // config["batch_size"])
     return [
         f"--config_path={config_path}",
         f"--dataset.repo_id={repo_id}",
@@ -396,8 +399,10 @@ def run(cfg: ReproduceConfig) -> int:
     noise_jobs = (
         [] if cfg.skip_noise_gym else [Job("noise_gym", noise_gym, (out, scale), (out / "noise_gym",))]
     )
+    extra_rows = {row for agent in extra for row in EXTRA_AGENTS[agent]}
+    # Trained by lerobot-train on data the collection wrote; the DAgger rounds and ensembles below.
     trained = [a for a in AGENTS if a != "ensemble"]
-    trained += [a for a in LEROBOT_POLICIES if a in extra] + (["bc_objc_dart"] if "dart" in extra else [])
+    trained += [a for a in (*LEROBOT_POLICIES, "bc_objc_dart") if a in extra_rows]
     train_jobs = [  # an interrupted training restarts from scratch
         Job(f"train:{a}:{o}", train, (out, a, o, scale, cfg.configs), (policy_dir(out, a, o),))
         for a in trained
@@ -424,7 +429,7 @@ def run(cfg: ReproduceConfig) -> int:
                 ),
             ]
     ensembles = {"ensemble": ENSEMBLE_AGENTS[0]}
-    ensembles |= {e: bc for e, bc in EXTRA_ENSEMBLES.items() if any(e in EXTRA_AGENTS[a] for a in extra)}
+    ensembles |= {e: bc for e, bc in EXTRA_ENSEMBLES.items() if e in extra_rows}
     ensemble_jobs = [
         Job(
             f"train:{name}:{o}",
@@ -438,7 +443,7 @@ def run(cfg: ReproduceConfig) -> int:
     ]
     rows = [
         *(row for row, _ in ROWS),
-        *(row for row, _ in EXTRA_ROWS if any(row in EXTRA_AGENTS[a] for a in extra)),
+        *(row for row, _ in EXTRA_ROWS if row in extra_rows),
     ]
     eval_jobs = [
         Job(
