@@ -5,7 +5,8 @@
 Measures, in one run on one machine:
 - ``env.step`` and ``ScriptedExpert.act`` times beside their floors from the same process:
   bare ``mujoco.mj_step`` x 5 on the same model, replaying env.step's controls and with the arm
-  still, as ratios (floor / figure: 1 = no overhead), and the real-time factor;
+  still, as ratios (floor / figure: 1 = no overhead), and the real-time factor; and env.step
+  again along the same episodes with the IK's answers handed back (the ceiling of any IK speed-up);
 - IK solve time p50/p99: the small-step solves of control (recorded from expert episodes,
   warm-started at the measured joints) and cold solves (plate targets from the home joints);
 - the model error's tip position error over the plate workspace, for model_error_seed 0..9;
@@ -43,7 +44,9 @@ def bench_step(steps: int, reps: int, seed: int = 12) -> tuple[dict, list[tuple]
     Each repetition runs ``steps`` env steps with the expert's actions, then the floors on the
     same model: bare ``mj_step`` x env.substeps replaying the controls env.step set (the same
     physics, contacts included), and bare ``mj_step`` x env.substeps from the reset state with
-    the controls left alone (the arm holding still: the issue's floor). Times are wall clock
+    the controls left alone (the arm holding still: the issue's floor). The episodes are then run
+    again with ``solve_ik`` handing back the answers it gave (the controls checked equal): env.step
+    without the IK's cost, the best any faster IK could reach. Times are wall clock
     and this thread's CPU time (which leaves out the time other jobs of a loaded machine take
     the core); each figure is the median over the repetitions, each ratio the median of the
     repetitions' ratios. Returns them and the IK calls that control made (for the IK benchmark).
@@ -54,18 +57,19 @@ def bench_step(steps: int, reps: int, seed: int = 12) -> tuple[dict, list[tuple]
 
     def recording_solve(position, quat, q_init, *args, **kwargs):
         ik_calls.append((np.array(position), np.array(quat), np.array(q_init)))
-        return solve(position, quat, q_init, *args, **kwargs)
+        answer = solve(position, quat, q_init, *args, **kwargs)
+        answers.append((answer[0].copy(), answer[1]))
+        return answer
 
-    clocks = {"wall": time.perf_counter, "cpu": time.thread_time}
-    rows = []
-    for _ in range(reps):
-        row = dict.fromkeys(
-            (f"{what}_{clock}" for what in ("step", "act", "replay", "still") for clock in clocks), 0.0
-        )
-        env.kinematics.solve_ik = recording_solve
+    def replayed_solve(*args, **kwargs):
+        q_target, residual = next(replayed)
+        return q_target.copy(), residual
+
+    def run_episodes(kind: str, row: dict) -> list[list]:
+        """``steps`` env steps of mean-style expert episodes, timed into ``row``; their controls."""
         expert = ScriptedExpert("cube", seed=None)
         obs, _ = env.reset(seed=seed)
-        episodes = [[]]  # the controls of each episode, for the replay
+        episodes = [[]]
         for _ in range(steps):
             t0 = {c: f() for c, f in clocks.items()}
             action = expert.act(obs["agent_pos"])
@@ -73,13 +77,29 @@ def bench_step(steps: int, reps: int, seed: int = 12) -> tuple[dict, list[tuple]
             obs, _, terminated, truncated, _ = env.step(action)
             t2 = {c: f() for c, f in clocks.items()}
             for c in clocks:
-                row[f"act_{c}"] += t1[c] - t0[c]
-                row[f"step_{c}"] += t2[c] - t1[c]
+                row[f"act{kind}_{c}"] += t1[c] - t0[c]
+                row[f"step{kind}_{c}"] += t2[c] - t1[c]
             episodes[-1].append(env.data.ctrl.copy())
             if terminated or truncated:
                 obs, _ = env.reset(seed=seed)
                 expert.reset(None)
                 episodes.append([])
+        return episodes
+
+    clocks = {"wall": time.perf_counter, "cpu": time.thread_time}
+    kinds = ("step", "act", "step_no_ik", "act_no_ik", "replay", "still")
+    rows = []
+    for _ in range(reps):
+        row = dict.fromkeys((f"{what}_{clock}" for what in kinds for clock in clocks), 0.0)
+        answers: list[tuple] = []
+        env.kinematics.solve_ik = recording_solve
+        episodes = run_episodes("", row)  # the controls of each episode, for the replay
+        # The same episodes with the IK's answers handed back: what env.step costs with a free IK.
+        replayed = iter(answers)
+        env.kinematics.solve_ik = replayed_solve
+        again = run_episodes("_no_ik", row)
+        if len(again) != len(episodes) or not all(map(np.array_equal, again, episodes)):
+            raise RuntimeError("the episodes with the IK's answers replayed took other controls")
         env.kinematics.solve_ik = solve
 
         data = mujoco.MjData(env.model)
@@ -116,6 +136,9 @@ def bench_step(steps: int, reps: int, seed: int = 12) -> tuple[dict, list[tuple]
             "still_mj_step_x5_us": 1e6 * median(f"still_{c}") / steps,
             "replay_over_env_step": median_ratio(f"replay_{c}", f"step_{c}"),
             "still_over_env_step": median_ratio(f"still_{c}", f"step_{c}"),
+            "env_step_no_ik_us": 1e6 * median(f"step_no_ik_{c}") / steps,
+            "replay_over_env_step_no_ik": median_ratio(f"replay_{c}", f"step_no_ik_{c}"),
+            "still_over_env_step_no_ik": median_ratio(f"still_{c}", f"step_no_ik_{c}"),
             "expert_act_us": 1e6 * median(f"act_{c}") / steps,
             "expert_act_over_replay": median_ratio(f"act_{c}", f"replay_{c}"),
         }
@@ -260,6 +283,9 @@ def print_report(report: dict) -> None:
             "still_mj_step_x5_us",
             "still_over_env_step",
         ),
+        ("env.step, IK answers handed back", "env_step_no_ik_us", None),
+        ("  the replayed floor / it", "replay_mj_step_x5_us", "replay_over_env_step_no_ik"),
+        ("  the arm-still floor / it", "still_mj_step_x5_us", "still_over_env_step_no_ik"),
         ("expert.act (target <= 50 us)", "expert_act_us", None),
     ):
         wall, cpu = step["wall"][key], step["cpu"][key]

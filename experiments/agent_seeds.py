@@ -9,6 +9,9 @@ paper's 25 trials, the same placements and episode seeds as the run's own agent 
 configs' seed), whose first 25 trials join the summary.
 
     python experiments/agent_seeds.py --run outputs/full --agents bc_objc bc_objc_noise --seeds 1001 1002 1003
+    OMP_NUM_THREADS=1 python experiments/agent_seeds.py --run outputs/full --agents bc_objc_noise --objects cube
+
+(``OMP_NUM_THREADS=1`` beside other trainings: two-thread torch processes on two cores thrash.)
 
 Writes ``<run>/seeds/<agent>/<object>/s<seed>/`` (the checkpoint, ``train.log``, ``eval.json``)
 and ``<run>/seeds/summary.json``; agents already evaluated are skipped (resumable).
@@ -106,13 +109,14 @@ def main() -> None:
     p.add_argument("--run", type=Path, required=True, help="a `lerobot-chopsticks reproduce` output")
     p.add_argument("--agents", nargs="+", default=["bc_objc", "bc_objc_noise"])
     p.add_argument("--seeds", nargs="+", type=int, default=[1001, 1002, 1003])
+    p.add_argument("--objects", nargs="+", choices=OBJECTS, default=list(OBJECTS))
     p.add_argument("--workers", type=int, default=2)
     a = p.parse_args()
     jobs = [
         (agent, obj, seed)
         for seed in a.seeds
         for agent in a.agents
-        for obj in OBJECTS
+        for obj in a.objects
         if not (agent_dir(a.run, agent, obj, seed) / "eval.json").is_file()
     ]
     context = multiprocessing.get_context("spawn")

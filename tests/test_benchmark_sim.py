@@ -23,14 +23,27 @@ def test_tiny_bench_sim_reports_figures_beside_their_floors(tmp_path):
     )
     assert result.returncode == 0, result.stderr[-3000:]
     assert "floor: bare mj_step x5, replayed" in result.stdout
+    assert "IK answers handed back" in result.stdout
     found = json.loads(out.read_text())
     step = found["step"]
     assert (step["steps"], step["reps"]) == (20, 2)
     for clock in ("wall", "cpu"):
         figures = step[clock]
-        for key in ("env_step_us", "replay_mj_step_x5_us", "still_mj_step_x5_us", "expert_act_us"):
+        for key in (
+            "env_step_us",
+            "env_step_no_ik_us",
+            "replay_mj_step_x5_us",
+            "still_mj_step_x5_us",
+            "expert_act_us",
+        ):
             assert figures[key] > 0, (clock, key)
-        for key in ("replay_over_env_step", "still_over_env_step", "expert_act_over_replay"):
+        for key in (
+            "replay_over_env_step",
+            "still_over_env_step",
+            "replay_over_env_step_no_ik",
+            "still_over_env_step_no_ik",
+            "expert_act_over_replay",
+        ):
             assert figures[key] > 0, (clock, key)
     assert found["ik"]["control"]["n"] == 40
     assert set(found["success"]["mean"]) == {"cube", "ball20", "ball14"}
