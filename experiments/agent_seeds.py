@@ -12,6 +12,8 @@ configs' seed), whose first 25 trials join the summary.
     OMP_NUM_THREADS=1 python experiments/agent_seeds.py --run outputs/full --agents bc_objc_noise --objects cube
 
 (``OMP_NUM_THREADS=1`` beside other trainings: two-thread torch processes on two cores thrash.)
+The ``ensemble`` row's agent of seed S is assembled as ``reproduce`` assembles the row's own, from
+the BC+ObjC+Noise agent of seed S (trained first if it is not there) and the run's k-NN+ObjC.
 
 Writes ``<run>/seeds/<agent>/<object>/s<seed>/`` (the checkpoint, ``train.log``, ``eval.json``)
 and ``<run>/seeds/summary.json``; agents already evaluated are skipped (resumable).
@@ -29,7 +31,7 @@ import numpy as np
 from scipy.stats import mannwhitneyu
 
 from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS
-from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, SCALES, train_args
+from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, ENSEMBLE_AGENTS, SCALES, train_args
 from lerobot_chopsticks.reproduce.report import OBJECTS
 
 RUN_SEED = 1000  # the seed of every config in configs/: the run's own agents
@@ -40,17 +42,35 @@ def agent_dir(run: Path, agent: str, obj: str, seed: int) -> Path:
 
 
 def train_and_evaluate(run: Path, agent: str, obj: str, seed: int) -> dict:
-    """One more agent of ``agent`` on ``obj``: lerobot-train with ``--seed``, then 25 grid trials."""
+    """One more agent of ``agent`` on ``obj``: lerobot-train with ``--seed`` (the ensemble: assembled
+    over that seed's BC+ObjC+Noise), then 25 grid trials."""
     from lerobot_chopsticks.reproduce.evaluate import evaluate_policy
-    from lerobot_chopsticks.reproduce.pipeline import run_lerobot_train
+    from lerobot_chopsticks.reproduce.pipeline import pretrained_path, run_lerobot_train, save_ensemble
 
     out = agent_dir(run, agent, obj, seed)
     scale = SCALES[json.loads((run / "scale.json").read_text())["scale"]]
-    args = [a for a in train_args(run, agent, obj, scale, CONFIGS_DIR) if not a.startswith("--output_dir")]
-    args += [f"--output_dir={out / 'train'}", f"--seed={seed}"]
     checkpoint = out / "train" / "checkpoints" / "last" / "pretrained_model"
-    if not checkpoint.is_dir():
-        run_lerobot_train(args, out / "train.log", checkpoint)
+    if agent == "ensemble":
+        bc = (
+            agent_dir(run, ENSEMBLE_AGENTS[0], obj, seed)
+            / "train"
+            / "checkpoints"
+            / "last"
+            / "pretrained_model"
+        )
+        if not bc.is_dir():
+            train_and_evaluate(run, ENSEMBLE_AGENTS[0], obj, seed)
+        knn = pretrained_path(run, ENSEMBLE_AGENTS[1], obj)
+        save_ensemble(CONFIGS_DIR / "ensemble.json", bc, knn, checkpoint, out / "train.log")
+        command = f"save_ensemble(configs/ensemble.json, {bc}, {knn})"
+    else:
+        args = [
+            a for a in train_args(run, agent, obj, scale, CONFIGS_DIR) if not a.startswith("--output_dir")
+        ]
+        args += [f"--output_dir={out / 'train'}", f"--seed={seed}"]
+        if not checkpoint.is_dir():
+            run_lerobot_train(args, out / "train.log", checkpoint)
+        command = "lerobot-train " + " ".join(args)
     result = evaluate_policy(obj, checkpoint, GRID_TRIALS, scale.episode_length)
     record = {
         "agent": agent,
@@ -58,7 +78,7 @@ def train_and_evaluate(run: Path, agent: str, obj: str, seed: int) -> dict:
         "seed": seed,
         "successes": result.successes,
         "seeds": result.seeds,
-        "command": "lerobot-train " + " ".join(args),
+        "command": command,
     }
     (out / "eval.json").write_text(json.dumps(record, indent=1))
     return record
@@ -119,16 +139,20 @@ def main() -> None:
         for obj in a.objects
         if not (agent_dir(a.run, agent, obj, seed) / "eval.json").is_file()
     ]
+    # The ensembles after the BCs they are assembled over, so that no BC is trained twice at once.
+    phases = [[j for j in jobs if j[0] != "ensemble"], [j for j in jobs if j[0] == "ensemble"]]
     context = multiprocessing.get_context("spawn")
+    done = 0
     with ProcessPoolExecutor(a.workers, mp_context=context) as pool:
-        futures = {pool.submit(train_and_evaluate, a.run, *job): job for job in jobs}
-        for i, future in enumerate(as_completed(futures), 1):
-            record = future.result()
-            print(
-                f"[{i}/{len(jobs)}] {record['agent']} {record['object']} seed {record['seed']}: "
-                f"{sum(record['successes'])}/{GRID_TRIALS}",
-                flush=True,
-            )
+        for phase in phases:
+            futures = [pool.submit(train_and_evaluate, a.run, *job) for job in phase]
+            for future in as_completed(futures):
+                record, done = future.result(), done + 1
+                print(
+                    f"[{done}/{len(jobs)}] {record['agent']} {record['object']} seed {record['seed']}: "
+                    f"{sum(record['successes'])}/{GRID_TRIALS}",
+                    flush=True,
+                )
     summary = summarise(a.run, a.agents, a.seeds)
     target = a.run / "seeds" / "summary.json"
     target.parent.mkdir(parents=True, exist_ok=True)

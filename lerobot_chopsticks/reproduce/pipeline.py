@@ -265,16 +265,31 @@ def run_lerobot_train(args: list[str], log: Path, checkpoint: Path) -> dict:
 
 
 def assemble_ensemble(
-    out: Path, obj: str, configs: Path, agents: tuple[str, str] = ENSEMBLE_AGENTS, name: str = "ensemble"
+    out: Path,
+    obj: str,
+    configs: Path,
+    agents: tuple[str, str] = ENSEMBLE_AGENTS,
+    name: str = "ensemble",
+    bc_from_agent: bool = False,
 ) -> dict:
-    """The Ensemble row ``name`` of ``obj``: ``ensemble.json``'s policy over the finished BC and
-    k-NN ``agents`` of ``obj``, saved as lerobot-train saves a checkpoint (lerobot-eval loads it).
+    """The Ensemble row ``name`` of ``obj`` over the finished BC and k-NN ``agents`` of ``obj``
+    (:func:`save_ensemble`). The paper's ensemble combines bc_objc_noise and knn_objc, which
+    ensemble.json describes; the ensembles beside Table I take their BC's own settings
+    (``bc_from_agent``: BC+ObjC's, without noise)."""
+    bc_path, knn_path = (pretrained_path(out, agent, obj) for agent in agents)
+    log = out / "logs" / f"train_{name}_{obj}.log"
+    return save_ensemble(
+        configs / "ensemble.json", bc_path, knn_path, pretrained_path(out, name, obj), log, bc_from_agent
+    )
 
-    The paper's ensemble combines bc_objc_noise and knn_objc; lerobot-train of ensemble.json would
-    train the same BC network bit for bit (same config, seed and data) and index the same frames.
-    The ensembles beside Table I take their BC's own settings (BC+ObjC's, without noise) instead of
-    ensemble.json's.
-    """
+
+def save_ensemble(
+    config_path: Path, bc_path: Path, knn_path: Path, target: Path, log: Path, bc_from_agent: bool = False
+) -> dict:
+    """``config_path``'s ensemble policy over the BC and k-NN checkpoints, saved at ``target`` as
+    lerobot-train saves a checkpoint (lerobot-eval loads it). With the config's BC settings,
+    lerobot-train of the config would train the same BC network bit for bit (same config, seed and
+    data) and index the same frames; ``bc_from_agent`` takes them from the BC checkpoint instead."""
     import draccus
     from lerobot.configs import PreTrainedConfig
     from lerobot.policies import make_pre_post_processors
@@ -284,14 +299,11 @@ def assemble_ensemble(
     from lerobot_chopsticks.policies.knn.modeling_knn import KnnPolicy
     from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import NoiseBCPolicy
 
-    config_path = configs / "ensemble.json"
-    bc_path, knn_path = (pretrained_path(out, agent, obj) for agent in agents)
-    target = pretrained_path(out, name, obj)
-    with output_to(out / "logs" / f"train_{name}_{obj}.log"):
+    with output_to(log):
         print(f"the ensemble of {config_path}: BC {bc_path}, k-NN {knn_path}", flush=True)
         config = draccus.decode(PreTrainedConfig, json.loads(config_path.read_text())["policy"])
         bc, knn = NoiseBCPolicy.from_pretrained(bc_path), KnnPolicy.from_pretrained(knn_path)
-        if name != "ensemble":
+        if bc_from_agent:
             config.bc = replace(config.bc, **{f.name: getattr(bc.config, f.name) for f in fields(BCSettings)})
         ensemble = BCKnnEnsemblePolicy.from_agents(config, bc, knn)
         ensemble.save_pretrained(target)  # calibrates alpha
@@ -428,17 +440,18 @@ def run(cfg: ReproduceConfig) -> int:
                     (f"dagger:{o}:{r}",),
                 ),
             ]
-    ensembles = {"ensemble": ENSEMBLE_AGENTS[0]}
-    ensembles |= {e: bc for e, bc in EXTRA_ENSEMBLES.items() if e in extra_rows}
+    # name -> (its BC, whether it takes the BC's own settings rather than ensemble.json's)
+    ensembles = {"ensemble": (ENSEMBLE_AGENTS[0], False)}
+    ensembles |= {e: (bc, True) for e, bc in EXTRA_ENSEMBLES.items() if e in extra_rows}
     ensemble_jobs = [
         Job(
             f"train:{name}:{o}",
             assemble_ensemble,
-            (out, o, cfg.configs, (bc, ENSEMBLE_AGENTS[1]), name),
+            (out, o, cfg.configs, (bc, ENSEMBLE_AGENTS[1]), name, bc_from_agent),
             (policy_dir(out, name, o),),
             (f"train:{bc}:{o}", f"train:{ENSEMBLE_AGENTS[1]}:{o}"),
         )
-        for name, bc in ensembles.items()
+        for name, (bc, bc_from_agent) in ensembles.items()
         for o in OBJECTS
     ]
     rows = [
