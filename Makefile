@@ -4,9 +4,10 @@
 setup:
 	./scripts/setup.sh
 
-# Main job: the quick reproduction of the paper (issue #7), printing Table I at the end.
+# Main job: the quick reproduction of the paper (issue #7), printing Table I at the end and the
+# rows of the interactive baselines (DART, DAgger; issue #11) beside it.
 demo: setup
-	MUJOCO_GL=egl .venv/bin/lerobot-chopsticks reproduce --scale=quick --output_dir=outputs/quick
+	MUJOCO_GL=egl .venv/bin/lerobot-chopsticks reproduce --scale=quick --output_dir=outputs/quick --extra_agents='[dart,dagger]'
 
 lint: setup
 	.venv/bin/ruff check .

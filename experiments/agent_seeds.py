@@ -11,6 +11,10 @@ configs' seed), whose first 25 trials join the summary.
     python experiments/agent_seeds.py --run outputs/full --agents bc_objc bc_objc_noise --seeds 1001 1002 1003
     OMP_NUM_THREADS=1 python experiments/agent_seeds.py --run outputs/full --agents bc_objc_noise --objects cube
 
+A run may hold only data, e.g. DART demonstrations (``lerobot-chopsticks collect --dart_noise=...``
+into ``<run>/data_dart/<object>``, beside a ``scale.json``): ``--agents bc_objc_dart --seeds 1000
+1001`` then trains and tests that row's agents without the rest of the run.
+
 (``OMP_NUM_THREADS=1`` beside other trainings: two-thread torch processes on two cores thrash.)
 The ``ensemble`` row's agent of seed S is assembled as ``reproduce`` assembles the row's own, from
 the BC+ObjC+Noise agent of seed S (trained first if it is not there) and the run's k-NN+ObjC.
@@ -84,9 +88,11 @@ def train_and_evaluate(run: Path, agent: str, obj: str, seed: int) -> dict:
     return record
 
 
-def run_agent_successes(run: Path, agent: str, obj: str) -> list[bool]:
-    """The run's own agent on the first grid pass (its first 25 trials)."""
-    return json.loads((run / "eval" / agent / f"{obj}.json").read_text())["successes"][:GRID_TRIALS]
+def run_agent_successes(run: Path, agent: str, obj: str) -> list[bool] | None:
+    """The run's own agent on the first grid pass (its first 25 trials); None if the run has not
+    evaluated it (a run that holds only the data, e.g. a DART collection)."""
+    path = run / "eval" / agent / f"{obj}.json"
+    return json.loads(path.read_text())["successes"][:GRID_TRIALS] if path.is_file() else None
 
 
 def summarise(run: Path, agents: list[str], seeds: list[int]) -> dict:
@@ -95,11 +101,14 @@ def summarise(run: Path, agents: list[str], seeds: list[int]) -> dict:
     for agent in agents:
         per_object = {}
         for obj in OBJECTS:
-            counts = {RUN_SEED: sum(run_agent_successes(run, agent, obj))}
+            own = run_agent_successes(run, agent, obj)
+            counts = {} if own is None else {RUN_SEED: sum(own)}
             for seed in seeds:
                 path = agent_dir(run, agent, obj, seed) / "eval.json"
                 if path.is_file():
                     counts[seed] = sum(json.loads(path.read_text())["successes"])
+            if not counts:
+                continue
             rates = 100 * np.array(list(counts.values())) / GRID_TRIALS
             per_object[obj] = {
                 "of_25": counts,
@@ -107,7 +116,9 @@ def summarise(run: Path, agents: list[str], seeds: list[int]) -> dict:
                 "sd": round(float(rates.std(ddof=1)), 1) if len(rates) > 1 else None,
             }
         complete = [
-            s for s in per_object[OBJECTS[0]]["of_25"] if all(s in per_object[o]["of_25"] for o in OBJECTS)
+            s
+            for s in per_object.get(OBJECTS[0], {}).get("of_25", {})
+            if all(s in per_object.get(o, {}).get("of_25", {}) for o in OBJECTS)
         ]
         pooled = {
             s: round(100 * sum(per_object[o]["of_25"][s] for o in OBJECTS) / (GRID_TRIALS * len(OBJECTS)), 1)
