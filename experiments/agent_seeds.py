@@ -16,8 +16,9 @@ into ``<run>/data_dart/<object>``, beside a ``scale.json``): ``--agents bc_objc_
 1001`` then trains and tests that row's agents without the rest of the run.
 
 (``OMP_NUM_THREADS=1`` beside other trainings: two-thread torch processes on two cores thrash.)
-The ``ensemble`` row's agent of seed S is assembled as ``reproduce`` assembles the row's own, from
-the BC+ObjC+Noise agent of seed S (trained first if it is not there) and the run's k-NN+ObjC.
+An ensemble row's agent of seed S (``ensemble``, ``ensemble_dart``, ...) is assembled as ``reproduce``
+assembles the row's own, from that row's BC agent of seed S (BC+ObjC+Noise, DART's BC, ...; trained
+first if it is not there) and the run's k-NN+ObjC (``<run>/train/knn_objc/<object>``).
 
 Writes ``<run>/seeds/<agent>/<object>/s<seed>/`` (the checkpoint, ``train.log``, ``eval.json``)
 and ``<run>/seeds/summary.json``; agents already evaluated are skipped (resumable).
@@ -35,7 +36,7 @@ import numpy as np
 from scipy.stats import mannwhitneyu
 
 from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS
-from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, ENSEMBLE_AGENTS, SCALES, train_args
+from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, ENSEMBLE_AGENTS, ENSEMBLES, SCALES, train_args
 from lerobot_chopsticks.reproduce.report import OBJECTS
 
 RUN_SEED = 1000  # the seed of every config in configs/: the run's own agents
@@ -46,27 +47,22 @@ def agent_dir(run: Path, agent: str, obj: str, seed: int) -> Path:
 
 
 def train_and_evaluate(run: Path, agent: str, obj: str, seed: int) -> dict:
-    """One more agent of ``agent`` on ``obj``: lerobot-train with ``--seed`` (the ensemble: assembled
-    over that seed's BC+ObjC+Noise), then 25 grid trials."""
+    """One more agent of ``agent`` on ``obj``: lerobot-train with ``--seed`` (an ensemble: assembled
+    over that seed's agent of its BC row), then 25 grid trials."""
     from lerobot_chopsticks.reproduce.evaluate import evaluate_policy
     from lerobot_chopsticks.reproduce.pipeline import pretrained_path, run_lerobot_train, save_ensemble
 
     out = agent_dir(run, agent, obj, seed)
     scale = SCALES[json.loads((run / "scale.json").read_text())["scale"]]
     checkpoint = out / "train" / "checkpoints" / "last" / "pretrained_model"
-    if agent == "ensemble":
-        bc = (
-            agent_dir(run, ENSEMBLE_AGENTS[0], obj, seed)
-            / "train"
-            / "checkpoints"
-            / "last"
-            / "pretrained_model"
-        )
+    if agent in ENSEMBLES:
+        bc_agent, bc_from_agent = ENSEMBLES[agent]
+        bc = agent_dir(run, bc_agent, obj, seed) / "train" / "checkpoints" / "last" / "pretrained_model"
         if not bc.is_dir():
-            train_and_evaluate(run, ENSEMBLE_AGENTS[0], obj, seed)
+            train_and_evaluate(run, bc_agent, obj, seed)
         knn = pretrained_path(run, ENSEMBLE_AGENTS[1], obj)
-        save_ensemble(CONFIGS_DIR / "ensemble.json", bc, knn, checkpoint, out / "train.log")
-        command = f"save_ensemble(configs/ensemble.json, {bc}, {knn})"
+        save_ensemble(CONFIGS_DIR / "ensemble.json", bc, knn, checkpoint, out / "train.log", bc_from_agent)
+        command = f"save_ensemble(configs/ensemble.json, {bc}, {knn}, bc_from_agent={bc_from_agent})"
     else:
         args = [
             a for a in train_args(run, agent, obj, scale, CONFIGS_DIR) if not a.startswith("--output_dir")
@@ -151,7 +147,7 @@ def main() -> None:
         if not (agent_dir(a.run, agent, obj, seed) / "eval.json").is_file()
     ]
     # The ensembles after the BCs they are assembled over, so that no BC is trained twice at once.
-    phases = [[j for j in jobs if j[0] != "ensemble"], [j for j in jobs if j[0] == "ensemble"]]
+    phases = [[j for j in jobs if j[0] not in ENSEMBLES], [j for j in jobs if j[0] in ENSEMBLES]]
     context = multiprocessing.get_context("spawn")
     done = 0
     with ProcessPoolExecutor(a.workers, mp_context=context) as pool:

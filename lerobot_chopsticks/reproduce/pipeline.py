@@ -51,6 +51,9 @@ CONFIGS_DIR = Path(str(resources.files("lerobot_chopsticks") / "configs"))
 ENSEMBLE_AGENTS = ("bc_objc_noise", "knn_objc")
 # The BC of each ensemble beside Table I; its k-NN is knn_objc, as in the paper's.
 EXTRA_ENSEMBLES = {"ensemble_dart": "bc_objc_dart", "ensemble_dagger": "bc_objc_dagger"}
+# Every ensemble row: name -> (its BC, whether it takes the BC's own settings rather than those of
+# configs/ensemble.json, which are BC+ObjC+Noise's).
+ENSEMBLES = {"ensemble": (ENSEMBLE_AGENTS[0], False)} | {e: (bc, True) for e, bc in EXTRA_ENSEMBLES.items()}
 # LeRobot's policies: they train for Scale.chunk_steps.
 LEROBOT_POLICIES = ("act", "diffusion")
 # DART's noise in the executed actions: std of the tip position (m) and of the opening (rad).
@@ -440,9 +443,7 @@ def run(cfg: ReproduceConfig) -> int:
                     (f"dagger:{o}:{r}",),
                 ),
             ]
-    # name -> (its BC, whether it takes the BC's own settings rather than ensemble.json's)
-    ensembles = {"ensemble": (ENSEMBLE_AGENTS[0], False)}
-    ensembles |= {e: (bc, True) for e, bc in EXTRA_ENSEMBLES.items() if e in extra_rows}
+    ensembles = {e: bc for e, bc in ENSEMBLES.items() if e == "ensemble" or e in extra_rows}
     ensemble_jobs = [
         Job(
             f"train:{name}:{o}",
