@@ -46,6 +46,10 @@ def agent_dir(run: Path, agent: str, obj: str, seed: int) -> Path:
     return run / "seeds" / agent / obj / f"s{seed}"
 
 
+def agent_checkpoint(run: Path, agent: str, obj: str, seed: int) -> Path:
+    return agent_dir(run, agent, obj, seed) / "train" / "checkpoints" / "last" / "pretrained_model"
+
+
 def train_and_evaluate(run: Path, agent: str, obj: str, seed: int) -> dict:
     """One more agent of ``agent`` on ``obj``: lerobot-train with ``--seed`` (an ensemble: assembled
     over that seed's agent of its BC row), then 25 grid trials."""
@@ -54,10 +58,10 @@ def train_and_evaluate(run: Path, agent: str, obj: str, seed: int) -> dict:
 
     out = agent_dir(run, agent, obj, seed)
     scale = SCALES[json.loads((run / "scale.json").read_text())["scale"]]
-    checkpoint = out / "train" / "checkpoints" / "last" / "pretrained_model"
+    checkpoint = agent_checkpoint(run, agent, obj, seed)
     if agent in ENSEMBLES:
         bc_agent, bc_from_agent = ENSEMBLES[agent]
-        bc = agent_dir(run, bc_agent, obj, seed) / "train" / "checkpoints" / "last" / "pretrained_model"
+        bc = agent_checkpoint(run, bc_agent, obj, seed)
         if not bc.is_dir():
             train_and_evaluate(run, bc_agent, obj, seed)
         knn = pretrained_path(run, ENSEMBLE_AGENTS[1], obj)
@@ -111,11 +115,14 @@ def summarise(run: Path, agents: list[str], seeds: list[int]) -> dict:
                 "mean": round(float(rates.mean()), 1),
                 "sd": round(float(rates.std(ddof=1)), 1) if len(rates) > 1 else None,
             }
-        complete = [
-            s
-            for s in per_object.get(OBJECTS[0], {}).get("of_25", {})
-            if all(s in per_object.get(o, {}).get("of_25", {}) for o in OBJECTS)
-        ]
+        # the seeds with an agent on every object (none if an object has no agent at all)
+        complete = []
+        if all(o in per_object for o in OBJECTS):
+            complete = [
+                s
+                for s in per_object[OBJECTS[0]]["of_25"]
+                if all(s in per_object[o]["of_25"] for o in OBJECTS)
+            ]
         pooled = {
             s: round(100 * sum(per_object[o]["of_25"][s] for o in OBJECTS) / (GRID_TRIALS * len(OBJECTS)), 1)
             for s in complete

@@ -443,7 +443,7 @@ def run(cfg: ReproduceConfig) -> int:
                     (f"dagger:{o}:{r}",),
                 ),
             ]
-    ensembles = {e: bc for e, bc in ENSEMBLES.items() if e == "ensemble" or e in extra_rows}
+    ensembles = {e: parts for e, parts in ENSEMBLES.items() if e == "ensemble" or e in extra_rows}
     ensemble_jobs = [
         Job(
             f"train:{name}:{o}",
