@@ -33,6 +33,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
+from bc_study import VALIDATION_START_SEED
 from scipy.stats import mannwhitneyu
 
 from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS
@@ -48,6 +49,28 @@ def agent_dir(run: Path, agent: str, obj: str, seed: int) -> Path:
 
 def agent_checkpoint(run: Path, agent: str, obj: str, seed: int) -> Path:
     return agent_dir(run, agent, obj, seed) / "train" / "checkpoints" / "last" / "pretrained_model"
+
+
+def validation_record(
+    obj: str, checkpoint: Path, episodes: int, episode_length: int, batch_size: int = GRID_TRIALS
+) -> dict:
+    """A trained policy on ``episodes`` validation placements of ``obj``: uniform random, env seeds
+    ``VALIDATION_START_SEED``, ``+1``, ... (never the grid), ``batch_size`` envs at a time; an
+    ensemble's per-episode share of k-NN steps too if ``batch_size`` is 1."""
+    from lerobot_chopsticks.envs import ChopsticksEnvConfig
+    from lerobot_chopsticks.reproduce.evaluate import run_eval_policy
+
+    env_cfg = ChopsticksEnvConfig(task=obj, placement="random", episode_length=episode_length)
+    info = run_eval_policy(env_cfg, checkpoint, episodes, VALIDATION_START_SEED, min(episodes, batch_size))
+    record = {
+        "object": obj,
+        "policy": str(checkpoint),
+        "successes": [bool(ep["success"]) for ep in info["per_episode"]],
+        "env_seeds": [int(ep["seed"]) for ep in info["per_episode"]],
+    }
+    if batch_size == 1 and "policy_episode_reports" in info:
+        record["knn_fraction"] = [round(r["knn_fraction"], 4) for r in info["policy_episode_reports"]]
+    return record
 
 
 def train_and_evaluate(run: Path, agent: str, obj: str, seed: int) -> dict:

@@ -26,14 +26,14 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from agent_seeds import RUN_SEED, agent_dir, train_and_evaluate
+from agent_seeds import RUN_SEED, agent_dir, train_and_evaluate, validation_record
+from bc_study import VALIDATION_START_SEED
 from scipy.stats import fisher_exact
 
 from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS
 from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, ENSEMBLE_AGENTS, SCALES, pretrained_path
 from lerobot_chopsticks.reproduce.report import OBJECTS, wilson
 
-VALIDATION_START_SEED = 200_000  # as experiments/bc_study.py and docs/BC_EXPLORATIONS.md
 AGENT = ENSEMBLE_AGENTS[0]  # bc_objc_noise: the BC of the Ensemble row
 
 
@@ -54,23 +54,14 @@ def read_or_write(path: Path, compute) -> dict:
 
 def validate(run: Path, obj: str, seed: int) -> dict:
     """The candidate of ``seed`` on ``obj`` (trained first if missing) on the validation placements."""
-    from lerobot_chopsticks.envs import ChopsticksEnvConfig
-    from lerobot_chopsticks.reproduce.evaluate import run_eval_policy
-
     if not checkpoint(run, obj, seed).is_dir():
         train_and_evaluate(run, AGENT, obj, seed)
     scale = SCALES[json.loads((run / "scale.json").read_text())["scale"]]
 
     def compute() -> dict:
-        env_cfg = ChopsticksEnvConfig(task=obj, placement="random", episode_length=scale.episode_length)
-        info = run_eval_policy(
-            env_cfg, checkpoint(run, obj, seed), GRID_TRIALS, VALIDATION_START_SEED, GRID_TRIALS
-        )
         return {
-            "object": obj,
             "seed": seed,
-            "successes": [bool(ep["success"]) for ep in info["per_episode"]],
-            "env_seeds": [int(ep["seed"]) for ep in info["per_episode"]],
+            **validation_record(obj, checkpoint(run, obj, seed), GRID_TRIALS, scale.episode_length),
         }
 
     return read_or_write(agent_dir(run, AGENT, obj, seed) / "validation.json", compute)

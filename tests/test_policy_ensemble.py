@@ -206,3 +206,18 @@ def test_calibration_needs_two_episodes():
     policy.index.add(torch.ones(4, 11), torch.ones(4, 8), torch.arange(4), torch.zeros(4, dtype=torch.long))
     with pytest.raises(ValueError, match=r"cannot calibrate alpha .*2 indexed episodes.*policy\.alpha"):
         policy.prepare()
+
+
+def test_evaluation_returns_one_hand_over_report_per_episode(trained, tmp_path):
+    """At batch size 1 every episode's report counts that episode's steps alone, the last one too."""
+    from lerobot_chopsticks.envs import ChopsticksEnvConfig
+    from lerobot_chopsticks.reproduce.evaluate import run_eval_policy
+
+    policy, pre, post = trained
+    for saved in (policy, pre, post):
+        saved.save_pretrained(tmp_path)
+    env_cfg = ChopsticksEnvConfig(task="cube", placement="random", episode_length=15)
+    info = run_eval_policy(env_cfg, tmp_path, episodes=3, start_seed=0, batch_size=1)
+    reports = info["policy_episode_reports"]
+    assert [r["steps"] for r in reports] == [15, 15, 15]
+    assert all(0 <= r["knn_steps"] <= 15 for r in reports)

@@ -78,7 +78,8 @@ def run_eval_policy(
     env_cfg, policy_path: Path | None, episodes: int, start_seed: int, batch_size: int
 ) -> dict:
     """LeRobot's ``eval_policy`` (with the episode data) of ``load_policy(env_cfg, policy_path)``
-    on ``episodes`` envs of ``env_cfg`` seeded ``start_seed, start_seed + 1, ...``."""
+    on ``episodes`` envs of ``env_cfg`` seeded ``start_seed, start_seed + 1, ...``; for the
+    ensemble, with its ``episode_reports`` as ``policy_episode_reports``."""
     import torch
     from lerobot.envs import make_env, make_env_pre_post_processors
     from lerobot.scripts.lerobot_eval import eval_policy
@@ -90,7 +91,7 @@ def run_eval_policy(
         policy_cfg, policy, preprocessor, postprocessor = load_policy(env_cfg, policy_path)
         env_pre, env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
         with torch.no_grad():
-            return eval_policy(
+            info = eval_policy(
                 vec_env,
                 policy,
                 env_pre,
@@ -101,6 +102,11 @@ def run_eval_policy(
                 start_seed=start_seed,
                 return_episode_data=True,
             )
+        if hasattr(policy, "episode_report"):
+            # The ensemble's hand-over counts: per episode only with batch_size 1 (a batch counts
+            # every env until its last one is done).
+            info["policy_episode_reports"] = [*policy.episode_reports, *policy.episode_report()]
+        return info
     finally:
         vec_env.close()
 

@@ -1,0 +1,150 @@
+"""Rows compared on validation placements, several training seeds each (issue #11).
+
+The grid is the test set: a lead seen there (docs/BC_EXPLORATIONS.md section 16: on the cube the
+ensemble over DART's BC beat the ensemble over the paper's noise BC, 66 against 40 of 100) becomes
+a choice only once it holds on placements that were never the grid. This rolls out the agents of
+``--agents`` that agent_seeds.py trained (or trains them first, exactly as it does) on
+``--episodes`` uniform-random validation placements (env seeds 200 000, 200 001, ...), the same
+placements and episode seeds for every agent, so that two rows' agents of one training seed are
+compared trial by trial.
+
+    OMP_NUM_THREADS=1 python experiments/validate_rows.py --run outputs/dartx --agents bc_objc_noise ensemble bc_objc_dart ensemble_dart --objects cube --seeds 1000 1001 1002 1003 --episodes 50
+
+Writes ``validation_<episodes>.json`` beside each agent's ``eval.json`` (skipped when there:
+resumable) and ``<run>/seeds/validation_<episodes>_<objects>.json``: per row and object each
+agent's count, the pooled rate with its 95 % Wilson interval, and for every pair of rows the trials
+one wins and the other loses with the exact McNemar p (two-sided), and the Mann-Whitney p over the
+agents. ``--handover`` rolls the ensembles out one env at a time (``validation_<episodes>_batch1.json``,
+``..._handover.json``) so that each episode's share of steps under k-NN control is exact, and adds
+its median over the successful and over the failed trials.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from agent_seeds import agent_checkpoint, agent_dir, train_and_evaluate, validation_record
+from scipy.stats import binomtest, mannwhitneyu
+
+from lerobot_chopsticks.reproduce.pipeline import ENSEMBLES, SCALES
+from lerobot_chopsticks.reproduce.report import OBJECTS, wilson
+
+
+def validate(run: Path, agent: str, obj: str, seed: int, episodes: int, batch_size: int) -> dict:
+    """The agent's validation record, computed (its agent trained first if missing) or read back."""
+    name = f"validation_{episodes}" + ("_batch1" if batch_size == 1 else "")
+    path = agent_dir(run, agent, obj, seed) / f"{name}.json"
+    if not path.is_file():
+        checkpoint = agent_checkpoint(run, agent, obj, seed)
+        if not checkpoint.is_dir():
+            train_and_evaluate(run, agent, obj, seed)
+        scale = SCALES[json.loads((run / "scale.json").read_text())["scale"]]
+        record = {
+            "agent": agent,
+            "seed": seed,
+            **validation_record(obj, checkpoint, episodes, scale.episode_length, batch_size),
+        }
+        path.with_suffix(".tmp").write_text(json.dumps(record, indent=1))
+        path.with_suffix(".tmp").replace(path)
+    return json.loads(path.read_text())
+
+
+def mcnemar(a: list[bool], b: list[bool]) -> dict:
+    """Trials ``a`` wins and ``b`` loses, the reverse, and the exact two-sided McNemar p."""
+    won = sum(x and not y for x, y in zip(a, b, strict=True))
+    lost = sum(y and not x for x, y in zip(a, b, strict=True))
+    p = binomtest(won, won + lost).pvalue if won + lost else 1.0
+    return {"won": won, "lost": lost, "mcnemar_p": round(float(p), 4)}
+
+
+def summarise(records: dict, agents: list[str], objects: list[str], seeds: list[int]) -> dict:
+    summary: dict = {}
+    for obj in objects:
+        rows = {}
+        for agent in agents:
+            counts = {seed: sum(records[agent, obj, seed]["successes"]) for seed in seeds}
+            trials = sum(len(records[agent, obj, seed]["successes"]) for seed in seeds)
+            k = sum(counts.values())
+            low, high = wilson(k, trials)
+            rows[agent] = {
+                "per_seed": counts,
+                "pooled": f"{k}/{trials}",
+                "percent": round(100 * k / trials, 1),
+                "wilson_95": [round(low, 1), round(high, 1)],
+            }
+            shares = [
+                (share, success)
+                for s in seeds
+                if "knn_fraction" in records[agent, obj, s]
+                for share, success in zip(
+                    records[agent, obj, s]["knn_fraction"], records[agent, obj, s]["successes"], strict=True
+                )
+            ]
+            for outcome, label in ((True, "successes"), (False, "failures")):
+                of_outcome = [share for share, success in shares if success == outcome]
+                if of_outcome:
+                    rows[agent][f"knn_share_median_{label}"] = round(float(np.median(of_outcome)), 4)
+        pairs = {}
+        for a, b in itertools.combinations(agents, 2):
+            trials_a = [x for s in seeds for x in records[a, obj, s]["successes"]]
+            trials_b = [x for s in seeds for x in records[b, obj, s]["successes"]]
+            pair = mcnemar(trials_a, trials_b)
+            if len(seeds) > 1:
+                agents_a, agents_b = rows[a]["per_seed"].values(), rows[b]["per_seed"].values()
+                pair["mann_whitney_p_over_agents"] = round(
+                    float(mannwhitneyu(list(agents_a), list(agents_b)).pvalue), 3
+                )
+            pairs[f"{a} vs {b}"] = pair
+        summary[obj] = {"rows": rows, "pairs": pairs}
+    return summary
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--run", type=Path, required=True, help="a run directory of agent_seeds.py")
+    p.add_argument("--agents", nargs="+", required=True)
+    p.add_argument("--seeds", nargs="+", type=int, default=[1000, 1001, 1002, 1003])
+    p.add_argument("--objects", nargs="+", choices=OBJECTS, default=list(OBJECTS))
+    p.add_argument("--episodes", type=int, default=50, help="validation placements per agent")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument(
+        "--handover",
+        action="store_true",
+        help="ensembles one env at a time, recording each episode's share of k-NN steps",
+    )
+    a = p.parse_args()
+    keys = list(itertools.product(a.agents, a.objects, a.seeds))
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(a.workers, mp_context=context) as pool:
+        jobs = {
+            key: pool.submit(
+                validate, a.run, *key, a.episodes, 1 if a.handover and key[0] in ENSEMBLES else 25
+            )
+            for key in keys
+        }
+        records = {}
+        for done, (key, job) in enumerate(jobs.items(), 1):
+            records[key] = job.result()
+            print(
+                f"[{done}/{len(keys)}] {' '.join(map(str, key))}: {sum(records[key]['successes'])}/{a.episodes}",
+                flush=True,
+            )
+    summary = {
+        "validation_episodes": a.episodes,
+        "env_seeds_from": records[keys[0]]["env_seeds"][0],
+        **summarise(records, a.agents, a.objects, a.seeds),
+    }
+    name = f"validation_{a.episodes}_{'_'.join(a.objects)}" + ("_handover" if a.handover else "")
+    target = a.run / "seeds" / f"{name}.json"
+    target.write_text(json.dumps(summary, indent=1))
+    print(json.dumps(summary, indent=1))
+
+
+if __name__ == "__main__":
+    main()
