@@ -51,25 +51,23 @@ def agent_checkpoint(run: Path, agent: str, obj: str, seed: int) -> Path:
     return agent_dir(run, agent, obj, seed) / "train" / "checkpoints" / "last" / "pretrained_model"
 
 
-def validation_record(
-    obj: str, checkpoint: Path, episodes: int, episode_length: int, batch_size: int = GRID_TRIALS
-) -> dict:
+def validation_record(obj: str, checkpoint: Path, episodes: int, episode_length: int) -> dict:
     """A trained policy on ``episodes`` validation placements of ``obj``: uniform random, env seeds
-    ``VALIDATION_START_SEED``, ``+1``, ... (never the grid), ``batch_size`` envs at a time; an
-    ensemble's per-episode share of k-NN steps too if ``batch_size`` is 1."""
+    ``VALIDATION_START_SEED``, ``+1``, ... (never the grid), 25 envs at a time; for an ensemble,
+    each episode's share of steps on which it followed the k-NN too."""
     from lerobot_chopsticks.envs import ChopsticksEnvConfig
     from lerobot_chopsticks.reproduce.evaluate import run_eval_policy
 
     env_cfg = ChopsticksEnvConfig(task=obj, placement="random", episode_length=episode_length)
-    info = run_eval_policy(env_cfg, checkpoint, episodes, VALIDATION_START_SEED, min(episodes, batch_size))
+    info = run_eval_policy(env_cfg, checkpoint, episodes, VALIDATION_START_SEED, min(episodes, GRID_TRIALS))
     record = {
         "object": obj,
         "policy": str(checkpoint),
         "successes": [bool(ep["success"]) for ep in info["per_episode"]],
         "env_seeds": [int(ep["seed"]) for ep in info["per_episode"]],
     }
-    if batch_size == 1 and "policy_episode_reports" in info:
-        record["knn_fraction"] = [round(r["knn_fraction"], 4) for r in info["policy_episode_reports"]]
+    if "knn_share" in info:
+        record["knn_share"] = [round(share, 4) for share in info["knn_share"]]
     return record
 
 

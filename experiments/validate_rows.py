@@ -14,9 +14,8 @@ Writes ``validation_<episodes>.json`` beside each agent's ``eval.json`` (skipped
 resumable) and ``<run>/seeds/validation_<episodes>_<objects>.json``: per row and object each
 agent's count, the pooled rate with its 95 % Wilson interval, and for every pair of rows the trials
 one wins and the other loses with the exact McNemar p (two-sided), and the Mann-Whitney p over the
-agents. ``--handover`` rolls the ensembles out one env at a time (``validation_<episodes>_batch1.json``,
-``..._handover.json``) so that each episode's share of steps under k-NN control is exact, and adds
-its median over the successful and over the failed trials.
+agents; for an ensemble row, the median share of steps on which it followed the k-NN, over its
+successful and over its failed trials.
 """
 
 from __future__ import annotations
@@ -32,14 +31,13 @@ import numpy as np
 from agent_seeds import agent_checkpoint, agent_dir, train_and_evaluate, validation_record
 from scipy.stats import binomtest, mannwhitneyu
 
-from lerobot_chopsticks.reproduce.pipeline import ENSEMBLES, SCALES
+from lerobot_chopsticks.reproduce.pipeline import SCALES
 from lerobot_chopsticks.reproduce.report import OBJECTS, wilson
 
 
-def validate(run: Path, agent: str, obj: str, seed: int, episodes: int, batch_size: int) -> dict:
+def validate(run: Path, agent: str, obj: str, seed: int, episodes: int) -> dict:
     """The agent's validation record, computed (its agent trained first if missing) or read back."""
-    name = f"validation_{episodes}" + ("_batch1" if batch_size == 1 else "")
-    path = agent_dir(run, agent, obj, seed) / f"{name}.json"
+    path = agent_dir(run, agent, obj, seed) / f"validation_{episodes}.json"
     if not path.is_file():
         checkpoint = agent_checkpoint(run, agent, obj, seed)
         if not checkpoint.is_dir():
@@ -48,7 +46,7 @@ def validate(run: Path, agent: str, obj: str, seed: int, episodes: int, batch_si
         record = {
             "agent": agent,
             "seed": seed,
-            **validation_record(obj, checkpoint, episodes, scale.episode_length, batch_size),
+            **validation_record(obj, checkpoint, episodes, scale.episode_length),
         }
         path.with_suffix(".tmp").write_text(json.dumps(record, indent=1))
         path.with_suffix(".tmp").replace(path)
@@ -81,9 +79,9 @@ def summarise(records: dict, agents: list[str], objects: list[str], seeds: list[
             shares = [
                 (share, success)
                 for s in seeds
-                if "knn_fraction" in records[agent, obj, s]
+                if "knn_share" in records[agent, obj, s]
                 for share, success in zip(
-                    records[agent, obj, s]["knn_fraction"], records[agent, obj, s]["successes"], strict=True
+                    records[agent, obj, s]["knn_share"], records[agent, obj, s]["successes"], strict=True
                 )
             ]
             for outcome, label in ((True, "successes"), (False, "failures")):
@@ -113,21 +111,11 @@ def main() -> None:
     p.add_argument("--objects", nargs="+", choices=OBJECTS, default=list(OBJECTS))
     p.add_argument("--episodes", type=int, default=50, help="validation placements per agent")
     p.add_argument("--workers", type=int, default=1)
-    p.add_argument(
-        "--handover",
-        action="store_true",
-        help="ensembles one env at a time, recording each episode's share of k-NN steps",
-    )
     a = p.parse_args()
     keys = list(itertools.product(a.agents, a.objects, a.seeds))
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(a.workers, mp_context=context) as pool:
-        jobs = {
-            key: pool.submit(
-                validate, a.run, *key, a.episodes, 1 if a.handover and key[0] in ENSEMBLES else 25
-            )
-            for key in keys
-        }
+        jobs = {key: pool.submit(validate, a.run, *key, a.episodes) for key in keys}
         records = {}
         for done, (key, job) in enumerate(jobs.items(), 1):
             records[key] = job.result()
@@ -140,8 +128,7 @@ def main() -> None:
         "env_seeds_from": records[keys[0]]["env_seeds"][0],
         **summarise(records, a.agents, a.objects, a.seeds),
     }
-    name = f"validation_{a.episodes}_{'_'.join(a.objects)}" + ("_handover" if a.handover else "")
-    target = a.run / "seeds" / f"{name}.json"
+    target = a.run / "seeds" / f"validation_{a.episodes}_{'_'.join(a.objects)}.json"
     target.write_text(json.dumps(summary, indent=1))
     print(json.dumps(summary, indent=1))
 

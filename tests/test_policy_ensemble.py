@@ -208,8 +208,8 @@ def test_calibration_needs_two_episodes():
         policy.prepare()
 
 
-def test_evaluation_returns_one_hand_over_report_per_episode(trained, tmp_path):
-    """At batch size 1 every episode's report counts that episode's steps alone, the last one too."""
+def test_evaluation_gives_each_episode_its_knn_share(trained, tmp_path):
+    """Batches of two over three episodes: the last batch's extra episode is left out."""
     from lerobot_chopsticks.envs import ChopsticksEnvConfig
     from lerobot_chopsticks.reproduce.evaluate import run_eval_policy
 
@@ -217,7 +217,33 @@ def test_evaluation_returns_one_hand_over_report_per_episode(trained, tmp_path):
     for saved in (policy, pre, post):
         saved.save_pretrained(tmp_path)
     env_cfg = ChopsticksEnvConfig(task="cube", placement="random", episode_length=15)
-    info = run_eval_policy(env_cfg, tmp_path, episodes=3, start_seed=0, batch_size=1)
-    reports = info["policy_episode_reports"]
-    assert [r["steps"] for r in reports] == [15, 15, 15]
-    assert all(0 <= r["knn_steps"] <= 15 for r in reports)
+    shares = run_eval_policy(env_cfg, tmp_path, episodes=3, start_seed=0, batch_size=2)["knn_share"]
+    assert len(shares) == 3
+    assert all(share in {k / 15 for k in range(16)} for share in shares)
+
+
+def test_knn_shares_cut_each_trace_at_its_episodes_end():
+    from lerobot_chopsticks.reproduce.evaluate import knn_shares
+
+    # one batch of two envs stepped 4 times: env 0 done after 2 steps, env 1 after 4; LeRobot's
+    # episode data holds each episode's steps and its last observation
+    traces = [np.array([True, False, True, True]), np.array([True, True, False, False])]
+    episode_index = np.array([0, 0, 0, 1, 1, 1, 1, 1])
+    assert knn_shares(traces, episode_index, episodes=2) == [0.5, 0.5]
+    assert knn_shares(traces, episode_index, episodes=1) == [0.5]
+
+
+def test_a_trace_records_which_steps_followed_the_knn(trained, dataset):
+    policy, pre, _ = trained
+    policy.reset()
+    policy.episode_traces.clear()
+    policy.config.alpha = 0.0  # every distance is at or above it: k-NN on every step
+    try:
+        for state in noisy_states(dataset, 4):
+            policy.select_action(pre({OBS_STATE: state}))
+        np.testing.assert_array_equal(policy.episode_trace(), np.ones((1, 4), dtype=bool))
+        policy.reset()
+        assert len(policy.episode_traces) == 1 and policy.episode_traces[0].tolist() == [True] * 4
+        assert policy.episode_trace().shape == (0, 0)
+    finally:
+        policy.config.alpha = None

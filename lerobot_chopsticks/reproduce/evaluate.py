@@ -74,12 +74,21 @@ def load_policy(env_cfg, policy_path: Path | None) -> tuple:
     return policy_cfg, policy, preprocessor, postprocessor
 
 
+def knn_shares(traces: list[np.ndarray], episode_index: np.ndarray, episodes: int) -> list[float]:
+    """Each episode's share of steps on which the ensemble followed the k-NN: its trace (one per
+    environment of each batch, in episode order; a batch steps every environment until its last is
+    done) cut at the episode's own end, its frames in LeRobot's episode data less the last
+    observation's frame."""
+    steps = np.bincount(episode_index, minlength=episodes)[:episodes] - 1
+    return [float(trace[:n].mean()) for trace, n in zip(traces, steps, strict=False)]
+
+
 def run_eval_policy(
     env_cfg, policy_path: Path | None, episodes: int, start_seed: int, batch_size: int
 ) -> dict:
     """LeRobot's ``eval_policy`` (with the episode data) of ``load_policy(env_cfg, policy_path)``
     on ``episodes`` envs of ``env_cfg`` seeded ``start_seed, start_seed + 1, ...``; for the
-    ensemble, with its ``episode_reports`` as ``policy_episode_reports``."""
+    ensemble, with each episode's share of steps on which it followed the k-NN (``knn_share``)."""
     import torch
     from lerobot.envs import make_env, make_env_pre_post_processors
     from lerobot.scripts.lerobot_eval import eval_policy
@@ -102,10 +111,9 @@ def run_eval_policy(
                 start_seed=start_seed,
                 return_episode_data=True,
             )
-        if hasattr(policy, "episode_report"):
-            # The ensemble's hand-over counts: per episode only with batch_size 1 (a batch counts
-            # every env until its last one is done).
-            info["policy_episode_reports"] = [*policy.episode_reports, *policy.episode_report()]
+        if hasattr(policy, "episode_traces"):  # the ensemble
+            traces = [*policy.episode_traces, *policy.episode_trace()]
+            info["knn_share"] = knn_shares(traces, info["episodes"]["episode_index"].numpy(), episodes)
         return info
     finally:
         vec_env.close()

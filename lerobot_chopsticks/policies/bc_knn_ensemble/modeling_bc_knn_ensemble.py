@@ -7,10 +7,10 @@ needs at least one epoch); before every checkpoint the index is finalised and ``
 on it (unless fixed). :meth:`BCKnnEnsemblePolicy.from_agents` builds the same policy from a trained
 ``noise_bc`` and a ``knn`` agent instead (what the reproduction pipeline does).
 
-At inference it counts, per episode and environment, the steps on which it followed the k-NN and
-how often it switched from BC to k-NN: :meth:`BCKnnEnsemblePolicy.episode_report` gives the counts
-of the running episode; ``reset()`` (called by lerobot-eval before each rollout) logs them and
-appends them to ``episode_reports``.
+At inference it records, per episode and environment, the steps on which it followed the k-NN:
+:meth:`BCKnnEnsemblePolicy.episode_report` counts them and the switches from BC to k-NN in the
+running episode; ``reset()`` (called by lerobot-eval before each rollout) logs the counts and
+appends them to ``episode_reports``, the per-step trace to ``episode_traces``.
 """
 
 from __future__ import annotations
@@ -60,10 +60,8 @@ class BCKnnEnsemblePolicy(PreTrainedPolicy):
         self.register_buffer("calibrated_alpha", torch.tensor(float("nan"), dtype=torch.float64))
         self.history = StateHistory(config.knn.n_history)
         self.episode_reports: list[dict[str, float]] = []
-        self._steps = 0
-        self._knn_steps: np.ndarray | None = None
-        self._switches: np.ndarray | None = None
-        self._used_knn: np.ndarray | None = None
+        self.episode_traces: list[np.ndarray] = []
+        self._trace: list[np.ndarray] = []  # per step of the running episode: the envs on k-NN
         if dataset_meta is not None:
             self.network.set_state_stats(frame_state_stats(dataset_meta, config.frame))
 
@@ -160,34 +158,29 @@ class BCKnnEnsemblePolicy(PreTrainedPolicy):
         self.prepare()
         self.network.check_state_stats()
         action, use_knn = self.act(self.history.push(batch[OBS_STATE]))
-        self._count(use_knn)
+        self._trace.append(np.asarray(use_knn, dtype=bool))
         return action
 
-    def _count(self, use_knn: np.ndarray) -> None:
-        if self._knn_steps is None:
-            self._knn_steps = np.zeros(use_knn.shape[0], dtype=np.int64)
-            self._switches = np.zeros_like(self._knn_steps)
-            self._used_knn = np.zeros_like(use_knn)
-        self._knn_steps += use_knn
-        self._switches += use_knn & ~self._used_knn
-        self._used_knn = use_knn
-        self._steps += 1
+    def episode_trace(self) -> np.ndarray:
+        """(envs, steps): on which steps of the running episode each environment followed the k-NN."""
+        return np.stack(self._trace, axis=1) if self._trace else np.zeros((0, 0), dtype=bool)
 
     def episode_report(self) -> list[dict[str, float]]:
         """Per environment of the running episode: steps, k-NN steps, their fraction, BC->k-NN switches.
 
-        With batched environments every environment counts until the whole batch is done.
+        With batched environments every environment counts until the whole batch is done (the
+        trace, cut at an environment's own end, is exact: ``reproduce.evaluate`` does that).
         """
-        if self._knn_steps is None:
-            return []
+        trace = self.episode_trace()
+        before = np.pad(trace[:, :-1], ((0, 0), (1, 0)))
         return [
             {
-                "steps": self._steps,
-                "knn_steps": int(knn),
-                "knn_fraction": int(knn) / self._steps,
-                "switches_to_knn": int(switches),
+                "steps": len(used),
+                "knn_steps": int(used.sum()),
+                "knn_fraction": int(used.sum()) / len(used),
+                "switches_to_knn": int((used & ~used_before).sum()),
             }
-            for knn, switches in zip(self._knn_steps, self._switches, strict=True)
+            for used, used_before in zip(trace, before, strict=True)
         ]
 
     def reset(self) -> None:
@@ -201,9 +194,9 @@ class BCKnnEnsemblePolicy(PreTrainedPolicy):
                 report["switches_to_knn"],
             )
             self.episode_reports.append(report)
+        self.episode_traces.extend(self.episode_trace())
         self.history.reset()
-        self._steps = 0
-        self._knn_steps = self._switches = self._used_knn = None
+        self._trace = []
 
     def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
         self.prepare()
