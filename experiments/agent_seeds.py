@@ -51,6 +51,16 @@ def agent_checkpoint(run: Path, agent: str, obj: str, seed: int) -> Path:
     return agent_dir(run, agent, obj, seed) / "train" / "checkpoints" / "last" / "pretrained_model"
 
 
+def read_or_write(path: Path, compute) -> dict:
+    """The JSON record at ``path``, computed and written whole first if it is not there (resumable)."""
+    if not path.is_file():
+        record = compute()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.with_suffix(".tmp").write_text(json.dumps(record, indent=1))
+        path.with_suffix(".tmp").replace(path)
+    return json.loads(path.read_text())
+
+
 def validation_record(obj: str, checkpoint: Path, episodes: int, episode_length: int) -> dict:
     """A trained policy on ``episodes`` validation placements of ``obj``: uniform random, env seeds
     ``VALIDATION_START_SEED``, ``+1``, ... (never the grid), 25 envs at a time; for an ensemble,

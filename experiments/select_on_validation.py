@@ -26,7 +26,7 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from agent_seeds import RUN_SEED, agent_dir, train_and_evaluate, validation_record
+from agent_seeds import RUN_SEED, agent_dir, read_or_write, train_and_evaluate, validation_record
 from bc_study import VALIDATION_START_SEED
 from scipy.stats import fisher_exact
 
@@ -41,15 +41,6 @@ def checkpoint(run: Path, obj: str, seed: int) -> Path:
     if seed == RUN_SEED:
         return pretrained_path(run, AGENT, obj)
     return agent_dir(run, AGENT, obj, seed) / "train" / "checkpoints" / "last" / "pretrained_model"
-
-
-def read_or_write(path: Path, compute) -> dict:
-    if not path.is_file():
-        record = compute()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.with_suffix(".tmp").write_text(json.dumps(record, indent=1))
-        path.with_suffix(".tmp").replace(path)
-    return json.loads(path.read_text())
 
 
 def validate(run: Path, obj: str, seed: int) -> dict:

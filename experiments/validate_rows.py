@@ -28,7 +28,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from agent_seeds import agent_checkpoint, agent_dir, train_and_evaluate, validation_record
+from agent_seeds import agent_checkpoint, agent_dir, read_or_write, train_and_evaluate, validation_record
 from scipy.stats import binomtest, mannwhitneyu
 
 from lerobot_chopsticks.reproduce.pipeline import SCALES
@@ -37,20 +37,19 @@ from lerobot_chopsticks.reproduce.report import OBJECTS, wilson
 
 def validate(run: Path, agent: str, obj: str, seed: int, episodes: int) -> dict:
     """The agent's validation record, computed (its agent trained first if missing) or read back."""
-    path = agent_dir(run, agent, obj, seed) / f"validation_{episodes}.json"
-    if not path.is_file():
+
+    def compute() -> dict:
         checkpoint = agent_checkpoint(run, agent, obj, seed)
         if not checkpoint.is_dir():
             train_and_evaluate(run, agent, obj, seed)
         scale = SCALES[json.loads((run / "scale.json").read_text())["scale"]]
-        record = {
+        return {
             "agent": agent,
             "seed": seed,
             **validation_record(obj, checkpoint, episodes, scale.episode_length),
         }
-        path.with_suffix(".tmp").write_text(json.dumps(record, indent=1))
-        path.with_suffix(".tmp").replace(path)
-    return json.loads(path.read_text())
+
+    return read_or_write(agent_dir(run, agent, obj, seed) / f"validation_{episodes}.json", compute)
 
 
 def mcnemar(a: list[bool], b: list[bool]) -> dict:
