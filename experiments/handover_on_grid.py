@@ -30,6 +30,22 @@ def outcome(ensemble: bool, bc: bool) -> str:
     return OUTCOMES[0 if ensemble and bc else 1 if ensemble else 2 if bc else 3]
 
 
+def shares_by_outcome(shares: list[float], ensemble: list[bool], bc: list[bool]) -> dict:
+    """Per outcome of a trial for the ensemble and its BC: the trials, their mean and largest share
+    of steps on which the ensemble followed the k-NN."""
+    groups: dict[str, list[float]] = {name: [] for name in OUTCOMES}
+    for share, ours, theirs in zip(shares, ensemble, bc, strict=True):
+        groups[outcome(ours, theirs)].append(share)
+    return {
+        name: {
+            "trials": len(of_outcome),
+            "mean_share": round(float(np.mean(of_outcome)), 4) if of_outcome else None,
+            "max_share": round(float(np.max(of_outcome)), 4) if of_outcome else None,
+        }
+        for name, of_outcome in groups.items()
+    }
+
+
 def grid_shares(run: Path, row: str, obj: str, trials: int, episode_length: int) -> dict:
     from lerobot_chopsticks.envs import ChopsticksEnvConfig
     from lerobot_chopsticks.reproduce.evaluate import run_eval_policy
@@ -53,20 +69,10 @@ def main() -> None:
             run_eval = json.loads((a.run / "eval" / row / f"{obj}.json").read_text())["successes"]
             bc_eval = json.loads((a.run / "eval" / bc_row / f"{obj}.json").read_text())["successes"]
             again = grid_shares(a.run, row, obj, scale.trials, scale.episode_length)
-            groups: dict[str, list[float]] = {name: [] for name in OUTCOMES}
-            for share, ours, bc in zip(again["knn_share"], again["successes"], bc_eval, strict=True):
-                groups[outcome(ours, bc)].append(share)
             summary[row][obj] = {
                 "same_successes_as_the_run": again["successes"] == run_eval,
                 "knn_share_median": round(float(np.median(again["knn_share"])), 4),
-                **{
-                    name: {
-                        "trials": len(shares),
-                        "mean_share": round(float(np.mean(shares)), 4) if shares else None,
-                        "max_share": round(float(np.max(shares)), 4) if shares else None,
-                    }
-                    for name, shares in groups.items()
-                },
+                **shares_by_outcome(again["knn_share"], again["successes"], bc_eval),
                 "knn_share": [round(s, 4) for s in again["knn_share"]],
             }
             print(row, obj, {k: v for k, v in summary[row][obj].items() if k != "knn_share"}, flush=True)

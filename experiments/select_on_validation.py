@@ -26,7 +26,14 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from agent_seeds import RUN_SEED, agent_dir, read_or_write, train_and_evaluate, validation_record
+from agent_seeds import (
+    RUN_SEED,
+    agent_checkpoint,
+    agent_dir,
+    read_or_write,
+    train_and_evaluate,
+    validation_record,
+)
 from bc_study import VALIDATION_START_SEED
 from scipy.stats import fisher_exact
 
@@ -40,7 +47,7 @@ AGENT = ENSEMBLE_AGENTS[0]  # bc_objc_noise: the BC of the Ensemble row
 def checkpoint(run: Path, obj: str, seed: int) -> Path:
     if seed == RUN_SEED:
         return pretrained_path(run, AGENT, obj)
-    return agent_dir(run, AGENT, obj, seed) / "train" / "checkpoints" / "last" / "pretrained_model"
+    return agent_checkpoint(run, AGENT, obj, seed)
 
 
 def validate(run: Path, obj: str, seed: int) -> dict:

@@ -14,8 +14,9 @@ Writes ``validation_<episodes>.json`` beside each agent's ``eval.json`` (skipped
 resumable) and ``<run>/seeds/validation_<episodes>_<objects>.json``: per row and object each
 agent's count, the pooled rate with its 95 % Wilson interval, and for every pair of rows the trials
 one wins and the other loses with the exact McNemar p (two-sided), and the Mann-Whitney p over the
-agents; for an ensemble row, the median share of steps on which it followed the k-NN, over its
-successful and over its failed trials.
+agents; for an ensemble row whose BC row is among ``--agents``, its share of steps on which it
+followed the k-NN, grouped by what it and its BC did on each trial (``handover_on_grid.py``'s
+grouping).
 """
 
 from __future__ import annotations
@@ -27,11 +28,11 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import numpy as np
 from agent_seeds import agent_checkpoint, agent_dir, read_or_write, train_and_evaluate, validation_record
+from handover_on_grid import shares_by_outcome
 from scipy.stats import binomtest, mannwhitneyu
 
-from lerobot_chopsticks.reproduce.pipeline import SCALES
+from lerobot_chopsticks.reproduce.pipeline import ENSEMBLES, SCALES
 from lerobot_chopsticks.reproduce.report import OBJECTS, wilson
 
 
@@ -63,6 +64,11 @@ def mcnemar(a: list[bool], b: list[bool]) -> dict:
 def summarise(records: dict, agents: list[str], objects: list[str], seeds: list[int]) -> dict:
     summary: dict = {}
     for obj in objects:
+
+        def pooled(row: str, key: str, obj: str = obj) -> list:
+            """``key`` of the records of the row's agents on ``obj``, seed after seed."""
+            return [x for s in seeds for x in records[row, obj, s][key]]
+
         rows = {}
         for agent in agents:
             counts = {seed: sum(records[agent, obj, seed]["successes"]) for seed in seeds}
@@ -75,23 +81,14 @@ def summarise(records: dict, agents: list[str], objects: list[str], seeds: list[
                 "percent": round(100 * k / trials, 1),
                 "wilson_95": [round(low, 1), round(high, 1)],
             }
-            shares = [
-                (share, success)
-                for s in seeds
-                if "knn_share" in records[agent, obj, s]
-                for share, success in zip(
-                    records[agent, obj, s]["knn_share"], records[agent, obj, s]["successes"], strict=True
+            bc = ENSEMBLES.get(agent, (None,))[0]
+            if bc in agents:
+                rows[agent]["knn_share_against_its_bc"] = shares_by_outcome(
+                    pooled(agent, "knn_share"), pooled(agent, "successes"), pooled(bc, "successes")
                 )
-            ]
-            for outcome, label in ((True, "successes"), (False, "failures")):
-                of_outcome = [share for share, success in shares if success == outcome]
-                if of_outcome:
-                    rows[agent][f"knn_share_median_{label}"] = round(float(np.median(of_outcome)), 4)
         pairs = {}
         for a, b in itertools.combinations(agents, 2):
-            trials_a = [x for s in seeds for x in records[a, obj, s]["successes"]]
-            trials_b = [x for s in seeds for x in records[b, obj, s]["successes"]]
-            pair = mcnemar(trials_a, trials_b)
+            pair = mcnemar(pooled(a, "successes"), pooled(b, "successes"))
             if len(seeds) > 1:
                 agents_a, agents_b = rows[a]["per_seed"].values(), rows[b]["per_seed"].values()
                 pair["mann_whitney_p_over_agents"] = round(
