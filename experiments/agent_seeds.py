@@ -37,7 +37,14 @@ from bc_study import VALIDATION_START_SEED
 from scipy.stats import mannwhitneyu
 
 from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS
-from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, ENSEMBLE_AGENTS, ENSEMBLES, SCALES, train_args
+from lerobot_chopsticks.reproduce.pipeline import (
+    CONFIGS_DIR,
+    ENSEMBLE_AGENTS,
+    ENSEMBLES,
+    SCALES,
+    eval_record,
+    train_args,
+)
 from lerobot_chopsticks.reproduce.report import OBJECTS
 
 RUN_SEED = 1000  # the seed of every config in configs/: the run's own agents
@@ -85,7 +92,7 @@ def train_and_evaluate(run: Path, agent: str, obj: str, seed: int) -> dict:
     """One more agent of ``agent`` on ``obj``: lerobot-train with ``--seed`` (an ensemble: assembled
     over that seed's agent of its BC row), then 25 grid trials."""
     from lerobot_chopsticks.reproduce.evaluate import evaluate_policy
-    from lerobot_chopsticks.reproduce.pipeline import pretrained_path, run_lerobot_train, save_ensemble
+    from lerobot_chopsticks.reproduce.pipeline import pretrained_path, run_training, save_ensemble
 
     out = agent_dir(run, agent, obj, seed)
     scale = SCALES[json.loads((run / "scale.json").read_text())["scale"]]
@@ -104,7 +111,7 @@ def train_and_evaluate(run: Path, agent: str, obj: str, seed: int) -> dict:
         ]
         args += [f"--output_dir={out / 'train'}", f"--seed={seed}"]
         if not checkpoint.is_dir():
-            run_lerobot_train(args, out / "train.log", checkpoint)
+            run_training(args, out / "train.log", checkpoint)
         command = "lerobot-train " + " ".join(args)
     result = evaluate_policy(obj, checkpoint, GRID_TRIALS, scale.episode_length)
     record = {
@@ -122,7 +129,7 @@ def train_and_evaluate(run: Path, agent: str, obj: str, seed: int) -> dict:
 def run_agent_successes(run: Path, agent: str, obj: str) -> list[bool] | None:
     """The run's own agent on the first grid pass (its first 25 trials); None if the run has not
     evaluated it (a run that holds only the data, e.g. a DART collection)."""
-    path = run / "eval" / agent / f"{obj}.json"
+    path = eval_record(run, agent, obj)
     return json.loads(path.read_text())["successes"][:GRID_TRIALS] if path.is_file() else None
 
 

@@ -33,7 +33,8 @@ import numpy as np
 from lerobot_chopsticks.layout import OBJECT, OPENING, POS
 
 CLOSE_DROP = 0.02  # rad
-VALIDATION_START_SEED = 200_000  # random placements: far from the demonstrations' and the grid's seeds
+from lerobot_chopsticks.seeds import VALIDATION_START_SEED  # noqa: E402  (random placements, never the grid)
+
 DELTAS = (0.0, 0.005, 0.01, 0.02, 0.03)  # rad by which the state's opening is lowered
 
 

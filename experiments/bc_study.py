@@ -46,8 +46,8 @@ from lerobot_chopsticks.policies.common.bc import (
 from lerobot_chopsticks.policies.common.mlp import build_mlp
 from lerobot_chopsticks.policies.common.settings import BCSettings
 from lerobot_chopsticks.reproduce.report import wilson
+from lerobot_chopsticks.seeds import VALIDATION_START_SEED
 
-VALIDATION_START_SEED = 200_000
 DAGGER_START_SEED = 300_000
 DEPTH_TOLERANCE = 0.003  # m: the depth labeller lifts only with the tip this close above the grasp
 # make_labeller's kinds

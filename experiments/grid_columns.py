@@ -17,11 +17,12 @@ import numpy as np
 from scipy.stats import fisher_exact
 
 from lerobot_chopsticks.layout import GRID, grid_cell
+from lerobot_chopsticks.reproduce.pipeline import eval_record
 from lerobot_chopsticks.reproduce.report import OBJECTS, ROWS
 
 
 def load(run: Path, row: str, obj: str) -> dict:
-    return json.loads((run / "eval" / row / f"{obj}.json").read_text())
+    return json.loads(eval_record(run, row, obj).read_text())
 
 
 def columns(result: dict) -> list[str]:

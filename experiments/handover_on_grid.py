@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_chopsticks.reproduce.evaluate import EVAL_START_SEED, GRID_TRIALS
-from lerobot_chopsticks.reproduce.pipeline import ENSEMBLES, SCALES, pretrained_path
+from lerobot_chopsticks.reproduce.pipeline import ENSEMBLES, SCALES, eval_record, pretrained_path
 from lerobot_chopsticks.reproduce.report import OBJECTS
 
 OUTCOMES = ("both succeed", "the ensemble rescues its BC", "the ensemble loses its BC's success", "both fail")
@@ -66,8 +66,8 @@ def main() -> None:
         bc_row = ENSEMBLES[row][0]
         summary[row] = {}
         for obj in OBJECTS:
-            run_eval = json.loads((a.run / "eval" / row / f"{obj}.json").read_text())["successes"]
-            bc_eval = json.loads((a.run / "eval" / bc_row / f"{obj}.json").read_text())["successes"]
+            run_eval = json.loads(eval_record(a.run, row, obj).read_text())["successes"]
+            bc_eval = json.loads(eval_record(a.run, bc_row, obj).read_text())["successes"]
             again = grid_shares(a.run, row, obj, scale.trials, scale.episode_length)
             summary[row][obj] = {
                 "same_successes_as_the_run": again["successes"] == run_eval,

@@ -38,7 +38,13 @@ from bc_study import VALIDATION_START_SEED
 from scipy.stats import fisher_exact
 
 from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS
-from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, ENSEMBLE_AGENTS, SCALES, pretrained_path
+from lerobot_chopsticks.reproduce.pipeline import (
+    CONFIGS_DIR,
+    ENSEMBLE_AGENTS,
+    SCALES,
+    eval_record,
+    pretrained_path,
+)
 from lerobot_chopsticks.reproduce.report import OBJECTS, wilson
 
 AGENT = ENSEMBLE_AGENTS[0]  # bc_objc_noise: the BC of the Ensemble row
@@ -75,7 +81,7 @@ def test_chosen(run: Path, obj: str, seed: int) -> dict:
     results = {}
     for row in (AGENT, "ensemble"):
         if seed == RUN_SEED:  # the run's own agents: Table I's trials
-            results[row] = json.loads((run / "eval" / row / f"{obj}.json").read_text())["successes"]
+            results[row] = json.loads(eval_record(run, row, obj).read_text())["successes"]
             continue
         policy = checkpoint(run, obj, seed)
         if row == "ensemble":
@@ -133,8 +139,7 @@ def main() -> None:
     summary: dict = {"candidates": candidates, "validation_start_seed": VALIDATION_START_SEED, "objects": {}}
     for obj in a.objects:
         run_own = {
-            row: json.loads((a.run / "eval" / row / f"{obj}.json").read_text())["successes"]
-            for row in tested[obj]
+            row: json.loads(eval_record(a.run, row, obj).read_text())["successes"] for row in tested[obj]
         }
         summary["objects"][obj] = {
             "validation_of_25": {s: validation[obj, s] for s in candidates},
@@ -148,7 +153,7 @@ def main() -> None:
             run_all = [
                 x
                 for obj in OBJECTS
-                for x in json.loads((a.run / "eval" / row / f"{obj}.json").read_text())["successes"]
+                for x in json.loads(eval_record(a.run, row, obj).read_text())["successes"]
             ]
             table = [
                 [sum(chosen_all), len(chosen_all) - sum(chosen_all)],

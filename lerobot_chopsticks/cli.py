@@ -13,8 +13,9 @@ import argparse
 import importlib
 import sys
 
-# name: (module, its config class, help)
-COMMANDS: dict[str, tuple[str, str, str]] = {
+# name: (module, its config class, help); a command without a config class is LeRobot-parsed: its
+# module's ``main()`` reads ``sys.argv`` with LeRobot's own parser (the flags of a LeRobot CLI).
+COMMANDS: dict[str, tuple[str, str | None, str]] = {
     "collect": (
         "lerobot_chopsticks.data.collect",
         "CollectConfig",
@@ -39,6 +40,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "lerobot_chopsticks.reproduce.dagger",
         "DaggerConfig",
         "DAgger: train, roll out, relabel with the expert, aggregate, retrain",
+    ),
+    "train": (
+        "lerobot_chopsticks.training.train",
+        None,
+        "lerobot-train's training with the frames in memory (same flags, same weights, faster)",
     ),
     "info": ("lerobot_chopsticks.info", "InfoConfig", "print the types this plugin registers with LeRobot"),
 }
@@ -82,9 +88,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.parse_args(argv[:1])  # prints the help, or the error, and exits
     name, module_name, class_name = argv[0], *COMMANDS[argv[0]][:2]
     module = importlib.import_module(module_name)
-    cfg = parse_config(getattr(module, class_name), argv[1:], f"lerobot-chopsticks {name}")
+    if class_name is None:
+        sys.argv = [f"lerobot-chopsticks {name}", *argv[1:]]
+        run = module.main
+    else:
+        cfg = parse_config(getattr(module, class_name), argv[1:], f"lerobot-chopsticks {name}")
+        run = lambda: module.run(cfg)  # noqa: E731
     try:
-        return int(module.run(cfg) or 0)
+        return int(run() or 0)
     except KeyboardInterrupt:  # a command that writes says what it kept; this is for the others
         print(f"lerobot-chopsticks {name}: interrupted", file=sys.stderr)
         return 130

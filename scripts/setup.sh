@@ -25,8 +25,8 @@ if [ ! -x .tools/bin/uv ]; then
   .tools/bin/pip install --quiet --disable-pip-version-check "uv==${UV_VERSION}"
 fi
 # teleop: pynput for chopsticks_keyboard and its test under a virtual display (evdev, one of its
-# dependencies, builds from source: it needs a C compiler).
-UV_PYTHON="$PY" .tools/bin/uv sync --locked --extra dev --extra teleop --quiet
+# dependencies, builds from source: it needs a C compiler). ray: reproduce --jobs=ray and its test.
+UV_PYTHON="$PY" .tools/bin/uv sync --locked --extra dev --extra teleop --extra ray --quiet
 
 apt_install() {  # quietly, as root or with sudo; nothing where there is no apt-get
   command -v apt-get >/dev/null || return 0

@@ -38,6 +38,18 @@ def flags(cls: type, prefix: str = "") -> dict[str, object]:
     return found
 
 
+def test_train_takes_lerobot_trains_flags(capsys, monkeypatch):
+    """``train`` is LeRobot-parsed: its help is lerobot-train's, under its own name."""
+    import sys
+
+    monkeypatch.setattr(sys, "argv", sys.argv[:1])
+    text = help_text("train", capsys)
+    assert text.startswith("usage: lerobot-chopsticks train ")
+    assert all(
+        f"--{flag} " in text for flag in ("config_path", "dataset.repo_id", "steps", "seed", "policy.type")
+    )
+
+
 def help_text(command: str, capsys) -> str:
     with pytest.raises(SystemExit) as stopped:
         main([command, "--help"])
@@ -45,7 +57,7 @@ def help_text(command: str, capsys) -> str:
     return " ".join(capsys.readouterr().out.split())  # argparse wraps lines
 
 
-@pytest.mark.parametrize("command", sorted(COMMANDS))
+@pytest.mark.parametrize("command", sorted(c for c, (_, config, _) in COMMANDS.items() if config is not None))
 def test_help_lists_every_field_with_its_default(command, capsys):
     text = help_text(command, capsys)
     assert text.startswith(f"usage: lerobot-chopsticks {command} ")

@@ -514,3 +514,27 @@ def test_a_split_loses_the_episode_metadata_and_gets_it_back(tmp_path):
     assert read_episode_infos(train)[0].trajectory_id == "episode_0"  # LeRobot's split drops our columns
     restore_episode_infos(train, [infos[0], infos[2]])
     assert read_episode_infos(train) == [infos[0], infos[2]]
+
+
+def test_symlinked_folders_are_followed_once_and_a_dangling_link_is_an_error(tmp_path, capsys, caplog):
+    """Issue 32: a symlinked sub-folder of five demonstrations converted "1 trajectories", rc 0."""
+    src, elsewhere = tmp_path / "raw", tmp_path / "elsewhere"
+    make_raw(src, seeds=(0,), suffixes=(".npz",))
+    make_raw(elsewhere, seeds=range(1, 6), suffixes=[".csv"] * 5)
+    (src / "linked").symlink_to(elsewhere, target_is_directory=True)
+    (elsewhere / "loop").symlink_to(src, target_is_directory=True)  # back up: searched once, ends
+    root = tmp_path / "ds"
+    with caplog.at_level(logging.WARNING):
+        assert convert(src, root) == 0
+    assert (
+        f"{src}/linked/loop: the folder {src} again (through a symbolic link); searched once" in caplog.text
+    )
+    sources = [f"{src}/demo_0.npz"] + [f"{src}/linked/demo_{seed}.csv" for seed in range(1, 6)]
+    assert [i.source for i in read_episode_infos(root)] == sources
+
+    (elsewhere / "demo_6.npz").symlink_to(tmp_path / "moved.npz")
+    capsys.readouterr()
+    assert convert(src, root, OVERWRITE) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"{src}/linked/demo_6.npz: a symbolic link to {tmp_path}/moved.npz, which does not exist"
+    ]

@@ -10,7 +10,16 @@ from pathlib import Path
 import pytest
 
 from lerobot_chopsticks.cli import main
+from lerobot_chopsticks.reproduce.pipeline import SCALES, SINGLE_AGENT_ROWS
 from lerobot_chopsticks.reproduce.report import OBJECTS, ROWS
+from lerobot_chopsticks.seeds import training_seeds
+
+SEEDS = training_seeds(SCALES["tiny"].seeds)  # 1000, 1001
+
+
+def records(stage: str, agents, seeds=SEEDS) -> list[str]:
+    """The stage records of ``stage`` for ``agents`` on every object and seed."""
+    return [f"{stage}__{a}__{o}__{s}.json" for a in agents for o in OBJECTS for s in seeds]
 
 
 def run_tiny(out, *flags):
@@ -40,11 +49,13 @@ def tiny_run(tmp_path_factory):
 
 @pytest.mark.slow
 def test_tiny_run_writes_table_1_with_every_row_and_object(tiny_run):
-    rows = json.loads((tiny_run / "table_1.json").read_text())["first_pass"]
+    rows = json.loads((tiny_run / "table_1.json").read_text())["table_1"]
     assert [r["agent"] for r in rows] == [key for key, _ in ROWS]
     for row in rows:
-        assert set(row["sim"]) == {*OBJECTS, "all"}
-        assert all(0.0 <= v <= 100.0 for v in row["sim"].values())
+        assert set(row["mean"]) == {*OBJECTS, "all"}
+        assert all(0.0 <= v <= 100.0 for v in row["mean"].values())
+        agents = 1 if row["agent"] in SINGLE_AGENT_ROWS else len(SEEDS)
+        assert len(row["per_agent"]["cube"]) == agents and row["trials_per_agent"]["cube"] == 2
     markdown = (tiny_run / "table_1.md").read_text()
     assert all(f"| {label} |" in markdown for _, label in ROWS) and "noise helps BC" in markdown
     for figure in ("heatmaps.png", "covariate_shift.png"):
@@ -55,13 +66,19 @@ def test_tiny_run_writes_table_1_with_every_row_and_object(tiny_run):
 
 @pytest.mark.slow
 def test_a_resumed_run_skips_finished_stages(tiny_run):
-    records = sorted((tiny_run / "stages").glob("*.json"))
-    assert len(records) == len(OBJECTS) * (1 + 6 + len(ROWS)) + 1  # collect, train, eval, report
+    found = sorted(p.name for p in (tiny_run / "stages").glob("*.json"))
+    single = [row for row, _ in ROWS if row in SINGLE_AGENT_ROWS]
+    seeded = [row for row, _ in ROWS if row not in SINGLE_AGENT_ROWS]
+    expected = [f"collect__{o}.json" for o in OBJECTS] + ["report.json"]
+    expected += records("train", [a for a in seeded if a not in ("expert", "replay")])
+    expected += records("train", ["knn_robotc", "knn_objc"], SEEDS[:1])  # nothing random: one agent
+    expected += records("eval", seeded) + records("eval", single, SEEDS[:1])
+    assert found == sorted(expected)
     # Lose one evaluation (as if the run had died there) and the report after it.
-    (tiny_run / "stages" / "eval__bc_objc__ball14.json").unlink()
+    (tiny_run / "stages" / "eval__bc_objc__ball14__1001.json").unlink()
     (tiny_run / "stages" / "report.json").unlink()
     rerun = rerun_records(tiny_run)
-    assert rerun == ["eval__bc_objc__ball14.json", "report.json"]
+    assert rerun == ["eval__bc_objc__ball14__1001.json", "report.json"]
 
 
 @pytest.mark.slow
@@ -82,7 +99,7 @@ def test_the_ensemble_is_its_two_agents_and_lerobot_eval_runs_it(tiny_run, tmp_p
         assert ensemble.keys() == bc.keys() | knn.keys() | {"calibrated_alpha"}
         for key, value in (bc | knn).items():
             assert torch.equal(ensemble[key], value), (obj, key)
-        alpha = json.loads((tiny_run / "stages" / f"train__ensemble__{obj}.json").read_text())["alpha"]
+        alpha = json.loads((tiny_run / "stages" / f"train__ensemble__{obj}__1000.json").read_text())["alpha"]
         assert math.isfinite(alpha) and ensemble["calibrated_alpha"].item() == alpha
         bc_path = pretrained_path(tiny_run, "bc_objc_noise", obj)
         for name in ("policy_preprocessor.json", "policy_postprocessor.json"):
@@ -112,11 +129,11 @@ def test_lerobot_policies_added_to_a_finished_run_are_trained_evaluated_and_repo
     import matplotlib.pyplot as plt
 
     rerun = rerun_records(tiny_run, "--extra_agents=[act,diffusion]")
-    new = [f"{s}__{a}__{o}.json" for s in ("eval", "train") for a in ("act", "diffusion") for o in OBJECTS]
+    new = records("eval", ("act", "diffusion")) + records("train", ("act", "diffusion"))
     assert rerun == sorted([*new, "report.json"])
-    train = json.loads((tiny_run / "stages" / "train__act__cube.json").read_text())["command"]
-    assert "act.json" in train and "--steps=2" in train
-    beside = json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"]["first_pass"]
+    train = json.loads((tiny_run / "stages" / "train__act__cube__1001.json").read_text())["command"]
+    assert "act.json" in train and "--steps=2" in train and "--seed=1001" in train
+    beside = json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"]
     assert [r["agent"] for r in beside] == ["act", "diffusion"]
     assert "| ACT |" in (tiny_run / "table_1.md").read_text()
     assert set(json.loads((tiny_run / "covariate_shift.json").read_text())) >= {"act", "diffusion"}
@@ -124,7 +141,7 @@ def test_lerobot_policies_added_to_a_finished_run_are_trained_evaluated_and_repo
     assert plt.imread(tiny_run / "heatmaps.png").shape[0] == 110 * 2 * (len(ROWS) + 2)
     # Left out again, the report is of Table I's rows alone.
     assert run_tiny(tiny_run) == 0
-    assert json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"] == {}
+    assert json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"] == []
 
 
 @pytest.mark.slow
@@ -133,24 +150,32 @@ def test_dart_and_dagger_rows_train_bc_objc_on_their_own_data_and_are_reported_w
 
     rerun = rerun_records(tiny_run, "--extra_agents=[dart,dagger]")
     rows = ("bc_objc_dart", "ensemble_dart", "bc_objc_dagger", "ensemble_dagger")
-    new = [f"{s}__{a}__{o}.json" for s in ("eval", "train") for a in rows for o in OBJECTS]
-    new += [f"collect_dart__{o}.json" for o in OBJECTS] + [f"dagger__{o}__1.json" for o in OBJECTS]
+    new = records("eval", rows) + records("train", rows) + [f"collect_dart__{o}.json" for o in OBJECTS]
+    new += [f"dagger__{o}__1__{s}.json" for o in OBJECTS for s in SEEDS]
     assert rerun == sorted([*new, "report.json"])
     # DART: BC+ObjC's config on DART demonstrations (their source says so).
-    train = json.loads((tiny_run / "stages" / "train__bc_objc_dart__cube.json").read_text())["command"]
+    train = json.loads((tiny_run / "stages" / "train__bc_objc_dart__cube__1000.json").read_text())["command"]
     assert "bc_objc.json" in train and f"--dataset.root={tiny_run / 'data_dart' / 'cube'}" in train
     dart = LeRobotDataset("local/chopsticks_cube", root=tiny_run / "data_dart" / "cube")
     assert dart.meta.total_episodes == 2
     # DAgger, one round at this size: the demonstrations plus the round-0 agent's labelled rollout.
     demos = json.loads((tiny_run / "data" / "cube" / "meta" / "info.json").read_text())["total_frames"]
-    record = json.loads((tiny_run / "stages" / "dagger__cube__1.json").read_text())
+    record = json.loads((tiny_run / "stages" / "dagger__cube__1__1000.json").read_text())
     assert record["episodes"] == 1 and record["labels"] == demos + record["new_labels"] > demos
-    train = json.loads((tiny_run / "stages" / "train__bc_objc_dagger__cube.json").read_text())["command"]
-    assert "bc_objc.json" in train and str(tiny_run / "data_dagger" / "cube" / "round_1") in train
-    beside = json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"]["first_pass"]
+    # Each training seed has its own chain: seed 1001's round 1 rolls out its own round-0 agent.
+    train = json.loads((tiny_run / "stages" / "train__bc_objc_dagger__cube__1001.json").read_text())[
+        "command"
+    ]
+    assert (
+        "bc_objc.json" in train and str(tiny_run / "data_dagger" / "cube" / "seed_1001" / "round_1") in train
+    )
+    beside = json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"]
     assert [r["agent"] for r in beside] == list(rows)
     labels = {r["agent"]: r["labels"]["cube"] for r in beside}
-    assert labels["bc_objc_dagger"] == labels["ensemble_dagger"] == record["labels"]
+    chains = [json.loads((tiny_run / "stages" / f"dagger__cube__1__{s}.json").read_text()) for s in SEEDS]
+    assert (
+        labels["bc_objc_dagger"] == labels["ensemble_dagger"] == round(sum(c["labels"] for c in chains) / 2)
+    )
     assert labels["bc_objc_dart"] == labels["ensemble_dart"] == dart.meta.total_frames
     assert "| BC+ObjC+DAgger |" in (tiny_run / "table_1.md").read_text()
 
@@ -179,10 +204,20 @@ def test_scale_defaults_to_the_papers(capsys):
 
     assert parse_config(ReproduceConfig, [], "reproduce").scale == "full"
     assert parse_config(ReproduceConfig, ["--scale=quick"], "reproduce").scale == "quick"
-    assert SCALES["full"].demos == 500 and SCALES["full"].trials == 100
+    full, quick = SCALES["full"], SCALES["quick"]
+    assert (full.demos, full.trials, full.single_trials, full.seeds) == (500, 25, 100, 5)
+    assert quick.seeds >= 2  # a quick Table I with intervals over seeds
     with pytest.raises(SystemExit):
         parse_config(ReproduceConfig, ["--scale=huge"], "reproduce")
     assert "scale must be one of full, quick, tiny; got 'huge'" in capsys.readouterr().err
+    assert parse_config(ReproduceConfig, ["--seeds=3"], "reproduce").seeds == 3
+    for flag, message in (
+        ("--seeds=0", "seeds must be at least 1; got 0"),
+        ("--trainer=x", "trainer must be one of"),
+    ):
+        with pytest.raises(SystemExit):
+            parse_config(ReproduceConfig, [flag], "reproduce")
+        assert message in capsys.readouterr().err
 
 
 def test_job_records_count_run_time_not_queue_time(tmp_path):
@@ -246,3 +281,23 @@ def test_a_job_waits_for_the_stages_it_comes_after(tmp_path):
         assert (tmp_path / "a" / "b").is_dir() and stages.done("a") and stages.done("b")
         with pytest.raises(RuntimeError, match=r"jobs wait on stages that never finish: \['c'\]"):
             run_jobs(pool, stages, [Job("c", dict, after=("never",))], "test")
+
+
+@pytest.mark.slow
+def test_the_jobs_on_ray_give_the_local_pools_agents_and_evaluations(tiny_run, tmp_path):
+    """A tiny run of one seed as Ray tasks (a local Ray instance of two CPUs) against the module's
+    run on the local pool: the same checkpoints and the same trials, seed 1000's."""
+    from lerobot_chopsticks.reproduce.pipeline import eval_record, pretrained_path
+
+    out = tmp_path / "ray"
+    assert run_tiny(out, "--jobs=ray", "--seeds=1") == 0
+    for row, _ in ROWS:
+        for obj in OBJECTS:
+            ours, theirs = (json.loads(eval_record(run, row, obj).read_text()) for run in (out, tiny_run))
+            assert ours == theirs, (row, obj)
+            if row not in ("expert", "replay"):
+                weights = [
+                    (pretrained_path(run, row, obj) / "model.safetensors").read_bytes()
+                    for run in (out, tiny_run)
+                ]
+                assert weights[0] == weights[1], (row, obj)

@@ -3,25 +3,27 @@
 import numpy as np
 import pytest
 
-from lerobot_chopsticks.reproduce.shift import covariate_shift, nearest_distances, pca_basis
+from lerobot_chopsticks.reproduce.shift import ShiftReference, covariate_shift, pca_basis, relative_pose
 
 
 def state(tip, obj=(0.0, 0.0, 0.0), opening=0.0):
     return np.array([*tip, 1.0, 0.0, 0.0, 0.0, opening, *obj])
 
 
-def test_nearest_distances_by_hand():
-    reference = np.array([[0.0, 0.0], [2.0, 0.0]])
-    queries = np.array([[3.0, 0.0], [1.0, 1.0], [0.0, 0.0]])
-    np.testing.assert_allclose(nearest_distances(queries, reference), [1.0, np.sqrt(2.0), 0.0])
-
-
-def test_nearest_distances_match_brute_force():
+def test_one_reference_serves_every_row_and_matches_brute_force():
     rng = np.random.default_rng(1)
-    reference, queries = rng.normal(size=(300, 8)), rng.normal(size=(200, 8)) * 2
-    brute = np.linalg.norm(queries[:, None] - reference[None], axis=-1).min(axis=1)
-    np.testing.assert_allclose(nearest_distances(queries, reference), brute, rtol=1e-12)
-    assert nearest_distances(np.empty((0, 8)), reference).shape == (0,)
+    demos = np.concatenate(
+        [rng.normal(size=(300, 3)), rng.normal(size=(300, 5)), rng.normal(size=(300, 3))], 1
+    )
+    rollouts = demos[:200] + rng.normal(size=(200, 11))
+    reference = ShiftReference(demos)
+    scale = relative_pose(demos).std(axis=0)
+    brute = np.linalg.norm(
+        relative_pose(rollouts)[:, None] / scale - relative_pose(demos)[None] / scale, axis=-1
+    ).min(axis=1)
+    assert reference.shift(rollouts) == pytest.approx(brute.mean(), rel=1e-12)
+    assert reference.shift(rollouts[:50]) == covariate_shift(rollouts[:50], demos)
+    assert np.isnan(reference.shift(np.empty((0, 11))))
 
 
 def test_covariate_shift_by_hand():

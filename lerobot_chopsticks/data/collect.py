@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_chopsticks.data.lock import DatasetBusyError, dataset_lock
 from lerobot_chopsticks.data.options import OutputDatasetConfig, interrupted_message, output_error
 from lerobot_chopsticks.data.trajectory import EpisodeInfo, RawDataError, Trajectory, dart_source
 from lerobot_chopsticks.env_settings import DEFAULTS
@@ -272,16 +273,46 @@ def collect_dataset(
     largest seed at ``root`` when appending; ``max_attempts`` to 3 x ``episodes`` + 10. Raises
     ``ValueError`` for bad arguments and ``CollectError`` when collection or writing fails
     (``KeyboardInterrupt`` after ``root`` is restored). ``lerobot-chopsticks collect`` and the
-    ``reproduce`` pipeline both call this.
+    ``reproduce`` pipeline both call this. Raises ``DatasetBusyError`` at once, writing nothing,
+    while another process writes ``root``.
     """
+    if episodes < 1 or workers < 1 or (max_attempts is not None and max_attempts < 1):
+        raise ValueError("episodes, workers and max_attempts must be at least 1")
+    # Locked from the read of the existing seeds to the swap: another writer is refused at once.
+    with dataset_lock(root):
+        return _collect_locked(
+            env_cfg,
+            episodes,
+            Path(root),
+            repo_id,
+            workers,
+            mode,
+            seed_start,
+            max_attempts,
+            video,
+            dart_noise,
+            progress,
+        )
+
+
+def _collect_locked(
+    env_cfg: ChopsticksEnvConfig,
+    episodes: int,
+    root: Path,
+    repo_id: str,
+    workers: int,
+    mode: str,
+    seed_start: int | None,
+    max_attempts: int | None,
+    video: bool,
+    dart_noise: tuple[float, float] | None,
+    progress: bool,
+) -> CollectResult:
     from tqdm import tqdm
 
     from lerobot_chopsticks.data.writer import IncompleteDatasetError, read_episode_infos, write_dataset
 
     task = env_cfg.task
-    if episodes < 1 or workers < 1 or (max_attempts is not None and max_attempts < 1):
-        raise ValueError("episodes, workers and max_attempts must be at least 1")
-    root = Path(root)
     if seed_start is None:
         existing_seeds = [i.seed for i in read_episode_infos(root)] if mode == "append" else []
         seed_start = max(existing_seeds, default=-1) + 1
@@ -348,6 +379,9 @@ def run(cfg: CollectConfig) -> int:
         )
     except KeyboardInterrupt:
         return 130
+    except DatasetBusyError as err:
+        print(str(err), file=sys.stderr)
+        return 1
     except CollectError as err:
         print(str(err), file=sys.stderr)
         print(err.result.report())

@@ -11,6 +11,7 @@ import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from lerobot_chopsticks.data.lock import DatasetBusyError, dataset_lock
 from lerobot_chopsticks.data.options import OutputDatasetConfig, interrupted_message, output_error
 from lerobot_chopsticks.data.trajectory import (
     DEFAULT_QUAT_TOLERANCE,
@@ -73,9 +74,7 @@ def load_trajectories(
 
 
 def run(cfg: ConvertConfig) -> int:
-    from lerobot_chopsticks.data.hub import push_dataset
     from lerobot_chopsticks.data.raw import find_raw_files
-    from lerobot_chopsticks.data.writer import read_episode_infos, write_dataset
 
     try:
         files = find_raw_files(cfg.src)
@@ -85,6 +84,20 @@ def run(cfg: ConvertConfig) -> int:
     if not files:
         print(f"{cfg.src}: no .npz, .csv or .parquet file found", file=sys.stderr)
         return 2
+    out = cfg.dataset
+    try:
+        # Locked from the read of the existing ids to the swap: another writer is refused at once.
+        with dataset_lock(out.root):
+            return _convert_locked(cfg, files)
+    except DatasetBusyError as err:
+        print(str(err), file=sys.stderr)
+        return 1
+
+
+def _convert_locked(cfg: ConvertConfig, files: list[Path]) -> int:
+    from lerobot_chopsticks.data.hub import push_dataset
+    from lerobot_chopsticks.data.writer import read_episode_infos, write_dataset
+
     out = cfg.dataset
     existing = [i.trajectory_id for i in read_episode_infos(out.root)] if out.mode == "append" else []
     src_root = cfg.src if cfg.src.is_dir() else None

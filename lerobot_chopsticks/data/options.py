@@ -3,6 +3,7 @@ as in ``lerobot-record`` (cheap to import: no LeRobot)."""
 
 from __future__ import annotations
 
+import errno
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,7 +40,15 @@ def interrupted_message(root: Path) -> str:
 
 def output_error(root: Path, err: OSError) -> str:
     """One line for an OSError of writing ``root``: the writer's own name ``root``, the system's
-    (no errno) name another path, e.g. the staging directory in a read-only location."""
+    (no errno) name another path, e.g. the staging directory in a read-only location.
+
+    A full disk is said in the same words wherever it happens: pyarrow's message ("Error writing
+    bytes to file. Detail: ...") names no file (the writer adds its staging directory), a copy's
+    names the source first and the destination, which ran out of space, second."""
     if err.errno is None:
         return str(err)
+    if err.errno == errno.ENOSPC:
+        return (
+            f"cannot write the dataset {root}: no space left on the device ({err.filename2 or err.filename})"
+        )
     return f"cannot write the dataset {root}: {err.strerror} ({err.filename})"

@@ -12,6 +12,8 @@ numeric checks (NaN, norms, timestamps) are trajectory.validate_trajectory's.
 from __future__ import annotations
 
 import csv
+import logging
+import os
 import zipfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -25,6 +27,8 @@ from lerobot_chopsticks.layout import STATE_NAMES
 
 SUFFIXES = (".npz", ".csv", ".parquet")
 NUMERIC_COLUMNS: tuple[str, ...] = ("timestamp", *STATE_NAMES, *ACTION_COLUMNS)
+
+logger = logging.getLogger(__name__)
 
 
 def _parse_bool(text: str) -> bool:
@@ -60,13 +64,36 @@ META_PARSERS: dict[str, Callable[[str], object]] = {
 
 
 def find_raw_files(src: Path) -> list[Path]:
-    """``src`` itself if it is a file, else every raw file below it (sorted, recursive)."""
+    """``src`` itself if it is a file, else every raw file below it (sorted, recursive).
+
+    Symbolic links are followed, to files and to folders (``Path.rglob`` follows neither and
+    ``is_file`` is False for a dangling link, so both were skipped without a word). Each real
+    folder is searched once, so a link to a folder above it ends instead of looping, and a folder
+    linked twice gives its files once. A dangling link raises FileNotFoundError naming it: what it
+    pointed to cannot be known, so it may have been the demonstrations.
+    """
     src = Path(src)
     if src.is_file():
         return [src]
     if not src.is_dir():
         raise FileNotFoundError(f"{src}: no such file or directory")
-    return sorted(p for p in src.rglob("*") if p.is_file() and p.suffix in SUFFIXES)
+    files, searched = [], {}
+    for folder, subfolders, names in os.walk(src, followlinks=True):
+        stat = os.stat(folder)
+        first = searched.setdefault((stat.st_dev, stat.st_ino), folder)
+        if first != folder:
+            logger.warning(f"{folder}: the folder {first} again (through a symbolic link); searched once")
+            subfolders.clear()
+            continue
+        subfolders.sort()  # the first path to a folder linked twice does not depend on the listing
+        for path in (Path(folder, name) for name in names):
+            if path.is_symlink() and not path.exists():
+                raise FileNotFoundError(
+                    f"{path}: a symbolic link to {os.readlink(path)}, which does not exist"
+                )
+            if path.suffix in SUFFIXES:
+                files.append(path)
+    return sorted(p for p in files if p.is_file())
 
 
 def _metadata(source: str, columns: Mapping[str, np.ndarray], default_id: str) -> EpisodeInfo:

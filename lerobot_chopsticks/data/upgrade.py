@@ -5,7 +5,8 @@ lacks it, in place: one written before the key existed, or recorded with ``lerob
 The new column is the object part of ``observation.state`` (``layout.OBJECT``). LeRobot's
 ``add_features`` rewrites the data but drops the new key's statistics; every statistic is per
 dimension, so the object slice of the state's statistics (dataset and per episode) is exactly
-what LeRobot computes for the new column. Built beside ``root`` and swapped in at the end.
+what LeRobot computes for the new column. Built beside ``root`` and swapped in at the end, holding
+the root's write lock (lock.py), as ``collect`` and ``convert`` do.
 """
 
 from __future__ import annotations
@@ -103,15 +104,21 @@ def add_environment_state(root: Path) -> bool:
 def run(cfg: UpgradeConfig) -> int:
     from lerobot.utils.constants import OBS_ENV_STATE
 
+    from lerobot_chopsticks.data.lock import DatasetBusyError, dataset_lock
+    from lerobot_chopsticks.data.options import output_error
     from lerobot_chopsticks.data.writer import is_dataset
 
     if not is_dataset(cfg.root):
         print(f"{cfg.root}: no LeRobotDataset (meta/info.json missing)", file=sys.stderr)
         return 2
     try:
-        added = add_environment_state(cfg.root)
-    except ValueError as err:
+        with dataset_lock(cfg.root):
+            added = add_environment_state(cfg.root)
+    except (ValueError, DatasetBusyError) as err:
         print(str(err), file=sys.stderr)
+        return 1
+    except OSError as err:
+        print(output_error(cfg.root, err), file=sys.stderr)
         return 1
     print(f"{cfg.root}: {'added' if added else 'already has'} {OBS_ENV_STATE}")
     return 0

@@ -6,7 +6,8 @@ dataset is built in a staging directory beside ``root`` and moved into place at 
 a failure leaves ``root`` as it was; fewer episodes than required go beside it (``<root>.partial``).
 Appending copies the existing dataset into staging and resumes it there; its earlier files are
 not rewritten (LeRobot starts new parquet files). A staging directory holds a marker naming its
-process, so that the next run removes those of killed runs.
+process, so that the next run removes those of killed runs. A run holds the root's lock
+(lock.py) throughout: a second writer is refused instead of swapping its dataset over the first's.
 
 Per-episode metadata (:class:`EpisodeInfo`) is stored as extra columns of LeRobot's own
 ``meta/episodes/*/*.parquet``, so it is pushed with the dataset, kept by LeRobot's merge
@@ -37,6 +38,7 @@ from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.utils.constants import ACTION, DEFAULT_FEATURES, OBS_ENV_STATE, OBS_STATE
 
 from lerobot_chopsticks.data.features import ROBOT_TYPE, dataset_features
+from lerobot_chopsticks.data.lock import dataset_lock
 from lerobot_chopsticks.data.trajectory import EpisodeInfo, Trajectory
 from lerobot_chopsticks.layout import CAMERA, FPS, OBJECT
 
@@ -214,7 +216,12 @@ def partial_path(root: Path) -> Path:
 def make_staging(root: Path) -> Path:
     staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.staging-", dir=root.parent))
     owner = {"host": socket.gethostname(), "pid": os.getpid()}
-    (staging / STAGING_MARKER).write_text(json.dumps(owner))
+    try:
+        (staging / STAGING_MARKER).write_text(json.dumps(owner))
+    except OSError as err:  # a full disk: without its marker, the directory would stay for good
+        shutil.rmtree(staging, ignore_errors=True)
+        err.filename = err.filename or str(staging)
+        raise
     return staging
 
 
@@ -287,6 +294,20 @@ def write_dataset(
     and IncompleteDatasetError when fewer than ``min_episodes`` are (``root`` is left as it was).
     """
     root = Path(root).resolve()
+    with dataset_lock(root):
+        return _write_locked(trajectories, root, repo_id, object_name, mode, on_episode, min_episodes)
+
+
+def _write_locked(
+    trajectories: Iterable[Trajectory],
+    root: Path,
+    repo_id: str,
+    object_name: str,
+    mode: str,
+    on_episode: Callable[[Trajectory], None] | None,
+    min_episodes: int,
+) -> WriteSummary:
+    """``write_dataset`` while holding the root's lock (the root resolved)."""
     remove_stale_staging(root)
     _check_target(root, mode)
     task = task_string(object_name)
@@ -298,7 +319,7 @@ def write_dataset(
     frames = 0
     try:
         if mode == "append":
-            shutil.copytree(root, work)
+            copy_dataset(root, work)
             resumed = LeRobotDataset.resume(repo_id, root=work)
         with _skip_noop_image_embedding():
             for traj in trajectories:
@@ -324,15 +345,64 @@ def write_dataset(
         if len(infos) < min_episodes:
             raise _set_aside(work, summary, min_episodes)
         move_into_place(work, root, staging)
-    except BaseException:
+    except BaseException as err:
         opened = dataset if dataset is not None else resumed
-        if opened is not None:  # close LeRobot's writers now, not in __del__ after the cleanup
-            with contextlib.suppress(Exception):
-                opened.finalize()
+        if opened is not None:
+            close_abandoned(opened)
+        if isinstance(err, OSError) and err.filename is None:
+            err.filename = str(work)  # pyarrow's errors name no file
         raise
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return summary
+
+
+def close_abandoned(dataset: LeRobotDataset) -> None:
+    """Close LeRobot's writers of a dataset that is about to be removed, so that nothing writes it again.
+
+    ``finalize`` flushes and closes them, but an error (a full disk) can stop it part-way; its
+    ``__del__`` then tries again once the staging directory is gone and the space it held is free,
+    and the metadata writer re-creates ``meta/episodes/.../file-*.parquet`` (``mkdir(parents=True)``)
+    as a directory without the project's marker that nothing removes. What ``finalize`` left is
+    dropped: the buffered episode metadata is cleared, the parquet writers are closed and everything
+    is marked finalized (LeRobot's own flags, which make ``finalize`` and ``__del__`` no-ops).
+    """
+    with contextlib.suppress(Exception):
+        dataset.finalize()
+    meta, episode_writer = dataset.meta, dataset.writer
+    meta._metadata_buffer.clear()
+    for owner in (meta, episode_writer):
+        if owner is None:
+            continue
+        if getattr(owner, "_pq_writer", None) is not None:
+            with contextlib.suppress(Exception):
+                owner._pq_writer.close()
+            owner._pq_writer = None
+        owner._finalized = True
+    dataset._is_finalized = True
+
+
+class _CopyError(Exception):
+    """Carries a copy's OSError out of ``shutil.copytree``, which would turn it into a string."""
+
+
+def _copy_file(src: str, dst: str) -> None:
+    try:
+        shutil.copy2(src, dst)
+    except OSError as err:
+        raise _CopyError(err) from None
+
+
+def copy_dataset(root: Path, work: Path) -> None:
+    """``shutil.copytree(root, work)`` that stops at the first failing file with its OSError.
+
+    ``copytree`` goes on after an error and raises ``shutil.Error`` with a list of (source,
+    destination, message) tuples and no errno, so a full disk was reported as that list.
+    """
+    try:
+        shutil.copytree(root, work, copy_function=_copy_file)
+    except _CopyError as failed:
+        raise failed.args[0] from None
 
 
 def _set_aside(work: Path, summary: WriteSummary, min_episodes: int) -> IncompleteDatasetError:

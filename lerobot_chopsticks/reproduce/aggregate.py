@@ -2,8 +2,8 @@
 appended to the previous aggregate. Shared by ``lerobot-chopsticks dagger`` (:mod:`.dagger`) and
 ``reproduce``'s DAgger rows (:mod:`.pipeline`).
 
-Round r's rollouts use the seeds ``DAGGER_START_SEED + r * ROUND_SEEDS + i``: clear of the
-demonstrations' 0.., the Table I grid's 100000.. and the validation 200000...
+Round r's rollouts use the seeds ``DAGGER_START_SEED + r * ROUND_SEEDS + i``
+(:mod:`lerobot_chopsticks.seeds`).
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-DAGGER_START_SEED = 300_000
-ROUND_SEEDS = 10_000  # seeds per round: at most this many episodes per round
+from lerobot_chopsticks.seeds import DAGGER_ROUND_SEEDS as ROUND_SEEDS
+from lerobot_chopsticks.seeds import DAGGER_START_SEED
 
 
 def round_seed(round_index: int, episode: int) -> int:

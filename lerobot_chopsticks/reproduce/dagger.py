@@ -89,7 +89,7 @@ def demos(out: Path, cfg: DaggerConfig) -> dict:
 
 def train(out: Path, cfg: DaggerConfig, round_index: int, pool: ProcessPoolExecutor) -> dict:
     """A new agent, from scratch, on the aggregate of round ``round_index``."""
-    from lerobot_chopsticks.reproduce.pipeline import lerobot_train_args, run_lerobot_train
+    from lerobot_chopsticks.reproduce.pipeline import lerobot_train_args, run_training
 
     train_args = lerobot_train_args(
         cfg.config.resolve(),
@@ -100,7 +100,7 @@ def train(out: Path, cfg: DaggerConfig, round_index: int, pool: ProcessPoolExecu
         cfg.steps,
     )
     log = out / "logs" / f"train_round_{round_index}.log"
-    return pool.submit(run_lerobot_train, train_args, log, checkpoint(out, round_index)).result()
+    return pool.submit(run_training, train_args, log, checkpoint(out, round_index)).result()
 
 
 def rollout(out: Path, cfg: DaggerConfig, round_index: int) -> dict:

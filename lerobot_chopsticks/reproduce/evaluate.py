@@ -15,13 +15,11 @@ import numpy as np
 from lerobot_chopsticks.env_settings import DEFAULTS
 from lerobot_chopsticks.layout import STATE_DIM
 
-GRID_TRIALS = 25
-# Evaluation seeds start here: a multiple of 25 (so trial i is in cell i) far from the seeds of
-# the demonstrations (0, 1, ...), whose home jitter and actuation noise it must not repeat.
-EVAL_START_SEED = 100_000
 # Replays start from a fresh seed (another home jitter and actuation-noise stream) so that they
 # test the repeatability of the robot, not the determinism of the simulator.
-REPLAY_SEED_OFFSET = 1_000_000
+from lerobot_chopsticks.seeds import EVAL_START_SEED, REPLAY_SEED_OFFSET
+
+GRID_TRIALS = 25
 
 
 @dataclass

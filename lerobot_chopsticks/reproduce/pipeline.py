@@ -4,12 +4,16 @@ Stages, each resumable (a finished stage leaves ``DIR/stages/<name>.json`` and i
 the command runs again; an unfinished one is redone from scratch: :mod:`.jobs`):
 
 1. ``collect:<object>``        expert demonstrations (``lerobot-chopsticks collect``), one dataset per object
-2. ``train:<agent>:<object>``  the six agents of Table I (``lerobot-train --config_path=configs/<agent>.json``);
-                               the Ensemble is assembled from the object's bc_objc_noise and knn_objc
-                               agents (``configs/ensemble.json``'s policy; lerobot-train of it would
-                               train the same BC a second time)
-3. ``eval:<row>:<object>``     grid trials per row and object (LeRobot's ``eval_policy``), Replay included;
-                               100 at full scale: four passes over the 25 cells
+2. ``train:<agent>:<object>:<seed>``  the six agents of Table I (``lerobot-chopsticks train``, which is
+                               ``lerobot-train --config_path=configs/<agent>.json --seed=<seed>`` with the
+                               frames in memory: the same weights); every network is trained with
+                               ``Scale.seeds`` training seeds (:func:`lerobot_chopsticks.seeds.training_seeds`),
+                               a k-NN once (its training indexes every frame: nothing is random). The
+                               Ensemble of seed s is assembled from the object's bc_objc_noise agent of
+                               seed s and its knn_objc (``configs/ensemble.json``'s policy)
+3. ``eval:<row>:<object>:<seed>``  grid trials per agent (LeRobot's ``eval_policy``): ``Scale.trials`` for
+                               each trained agent, ``Scale.single_trials`` for the rows of one agent
+                               (Expert, Replay, the k-NNs), all on the same grid seeds
 
 4. ``noise_gym``               noise injection on the paper's MuJoCo tasks, CS285 experts (noise_gym.json/png)
 5. ``report``                  table_1.md/json, heatmaps.png, covariate_shift.png/json
@@ -24,9 +28,10 @@ trials (added to a finished run, only their stages and the report run):
   ``configs/diffusion.json``) on the demonstrations (hours per row on a CPU at full scale).
 - ``dart``: ``collect_dart:<object>`` collects DART demonstrations (``DART_NOISE`` in the executed
   actions, the expert's clean ones recorded) and BC+ObjC (``configs/bc_objc.json``) trains on them.
-- ``dagger``: ``Scale.dagger_rounds`` rounds from the run's BC+ObjC (round 0): ``dagger:<object>:r``
-  rolls out the agent of round r-1 and appends its states, labelled by the expert, to the
-  aggregate (:func:`.aggregate.aggregate`); BC+ObjC trains on it from scratch.
+- ``dagger``: ``Scale.dagger_rounds`` rounds from the run's BC+ObjC (round 0), one chain per training
+  seed: ``dagger:<object>:r:<seed>`` rolls out the agent of round r-1 and appends its states,
+  labelled by the expert, to its aggregate (:func:`.aggregate.aggregate`); BC+ObjC trains on it
+  from scratch with the same seed.
 - each of the two also as the BC of an ensemble with k-NN+ObjC (``configs/ensemble.json``).
 """
 
@@ -42,8 +47,9 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_chopsticks.reproduce.jobs import Job, Stages, output_to, run_jobs, worker_pool
+from lerobot_chopsticks.reproduce.jobs import ExecutorError, Job, Stages, executor, output_to, run_jobs
 from lerobot_chopsticks.reproduce.report import AGENTS, EXTRA_AGENTS, EXTRA_ROWS, OBJECTS, ROWS
+from lerobot_chopsticks.seeds import TRAINING_SEED, training_seeds
 
 # The agents' lerobot-train configs, package data (in a checkout also at the root: configs/ links here).
 CONFIGS_DIR = Path(str(resources.files("lerobot_chopsticks") / "configs"))
@@ -58,6 +64,10 @@ ENSEMBLES = {"ensemble": (ENSEMBLE_AGENTS[0], False)} | {e: (bc, True) for e, bc
 LEROBOT_POLICIES = ("act", "diffusion")
 # DART's noise in the executed actions: std of the tip position (m) and of the opening (rad).
 DART_NOISE = (0.002, 0.01)
+# The rows that are one agent whatever the seeds: nothing random in what they are.
+SINGLE_AGENT_ROWS = ("expert", "replay", "knn_robotc", "knn_objc")
+# The trainers of ``--trainer``: the frames in memory (lerobot-chopsticks train) or lerobot-train itself.
+TRAINERS = ("memory", "lerobot")
 
 
 @dataclass(frozen=True)
@@ -68,21 +78,27 @@ class Scale:
     bc_steps: int  # lerobot-train steps of the networks (a k-NN's indexing takes one epoch)
     chunk_steps: int | None  # lerobot-train steps of ACT / Diffusion (None: their configs' own)
     episode_length: int  # evaluation time limit, steps at 100 Hz
-    trials: int  # grid trials per row and object (25 visit every cell once)
+    trials: int  # grid trials per trained agent and object (25 visit every cell once)
+    single_trials: int  # grid trials of a row of one agent (SINGLE_AGENT_ROWS) per object
+    seeds: int  # training seeds per learned row (its agents)
     noise_gym: str  # size preset of the noise_gym experiment (lerobot_chopsticks.noise_gym.PRESETS)
     dagger_rounds: int  # DAgger rounds after round 0 (--extra_agents=[dagger])
     dagger_episodes: int  # agent rollouts labelled per DAgger round
 
 
 SCALES = {
-    # The paper's scale: 500 demonstrations per object, 15 s per trial; four passes over the grid
-    # (100 trials, each pass with its own seeds), the first of them the paper's 25.
+    # The paper's scale: 500 demonstrations per object, 15 s per trial; five agents per learned row,
+    # each on the paper's 25 grid trials (more seeds narrow a row's interval more than more trials
+    # per agent: agents of one row differ by more than the trials' binomial spread); the rows of one
+    # agent on four passes over the grid (100 trials, each pass with its own seeds).
     "full": Scale(
         demos=500,
         bc_steps=10000,
         chunk_steps=None,
         episode_length=1500,
-        trials=100,
+        trials=25,
+        single_trials=100,
+        seeds=5,
         noise_gym="full",
         dagger_rounds=3,
         dagger_episodes=50,
@@ -94,6 +110,8 @@ SCALES = {
         chunk_steps=200,
         episode_length=1000,
         trials=25,
+        single_trials=25,
+        seeds=2,
         noise_gym="quick",
         dagger_rounds=1,
         dagger_episodes=10,
@@ -105,6 +123,8 @@ SCALES = {
         chunk_steps=2,
         episode_length=150,
         trials=2,
+        single_trials=2,
+        seeds=2,
         noise_gym="tiny",
         dagger_rounds=1,
         dagger_episodes=1,
@@ -128,10 +148,23 @@ class ReproduceConfig:
     skip_noise_gym: bool = False
     # rows beside Table I: act, diffusion (LeRobot's), dart, dagger; e.g. '[dart,dagger]'
     extra_agents: list[str] = field(default_factory=list)
+    # training seeds per learned row (default: the scale's; full 5, quick 2)
+    seeds: int | None = None
+    # memory: lerobot-chopsticks train (the frames in memory; the same weights, ~10x faster);
+    # lerobot: lerobot-train itself
+    trainer: str = "memory"
+    # where the jobs run: local (a pool of `workers` processes) or ray (Ray tasks; the extra [ray])
+    jobs: str = "local"
+    # the Ray cluster's head (host:port, or auto) for jobs=ray; none: a local Ray of `workers` CPUs
+    ray_address: str | None = None
 
     def __post_init__(self):
         if self.scale not in SCALES:
             raise ValueError(f"scale must be one of {', '.join(SCALES)}; got {self.scale!r}")
+        if self.seeds is not None and self.seeds < 1:
+            raise ValueError(f"seeds must be at least 1; got {self.seeds}")
+        if self.trainer not in TRAINERS:
+            raise ValueError(f"trainer must be one of {', '.join(TRAINERS)}; got {self.trainer!r}")
         if unknown := [a for a in self.extra_agents if a not in EXTRA_AGENTS]:
             raise ValueError(
                 f"extra_agents must be among {', '.join(EXTRA_AGENTS)}; got {', '.join(unknown)}"
@@ -142,12 +175,22 @@ def dataset_dir(out: Path, obj: str) -> Path:
     return out / "data" / obj
 
 
-def policy_dir(out: Path, agent: str, obj: str) -> Path:
-    return out / "train" / agent / obj
+def policy_dir(out: Path, agent: str, obj: str, seed: int = TRAINING_SEED) -> Path:
+    return out / "train" / agent / obj / f"seed_{seed}"
 
 
-def pretrained_path(out: Path, agent: str, obj: str) -> Path:
-    return policy_dir(out, agent, obj) / "checkpoints" / "last" / "pretrained_model"
+def pretrained_path(out: Path, agent: str, obj: str, seed: int = TRAINING_SEED) -> Path:
+    return policy_dir(out, agent, obj, seed) / "checkpoints" / "last" / "pretrained_model"
+
+
+def eval_record(out: Path, row: str, obj: str, seed: int = TRAINING_SEED) -> Path:
+    """The evaluation of one agent (``eval/<row>/<obj>/seed_<seed>.json``)."""
+    return out / "eval" / row / obj / f"seed_{seed}.json"
+
+
+def row_seeds(row: str, seeds: list[int]) -> list[int]:
+    """The training seeds of ``row``'s agents: all of ``seeds``, or the first for a row of one agent."""
+    return seeds[:1] if row in SINGLE_AGENT_ROWS else seeds
 
 
 def dataset_frames(root: Path) -> int:
@@ -159,9 +202,12 @@ def dart_dir(out: Path, obj: str) -> Path:
     return out / "data_dart" / obj
 
 
-def dagger_dir(out: Path, obj: str, round_index: int) -> Path:
-    """The aggregate DAgger round ``round_index`` trains on; round 0's is the demonstrations."""
-    return dataset_dir(out, obj) if round_index == 0 else out / "data_dagger" / obj / f"round_{round_index}"
+def dagger_dir(out: Path, obj: str, round_index: int, seed: int = TRAINING_SEED) -> Path:
+    """The aggregate DAgger round ``round_index`` of the chain of training seed ``seed`` trains on;
+    round 0's is the demonstrations."""
+    if round_index == 0:
+        return dataset_dir(out, obj)
+    return out / "data_dagger" / obj / f"seed_{seed}" / f"round_{round_index}"
 
 
 def dagger_agent(round_index: int, rounds: int) -> str:
@@ -171,20 +217,23 @@ def dagger_agent(round_index: int, rounds: int) -> str:
     return "bc_objc_dagger" if round_index == rounds else f"bc_objc_dagger_round{round_index}"
 
 
-def training_source(out: Path, agent: str, obj: str, scale: Scale) -> tuple[str, Path]:
-    """The config (``configs/<name>.json``) and the dataset ``agent`` trains on: the demonstrations,
-    but for DART's BC (the DART demonstrations) and the DAgger rounds (their aggregates)."""
+def training_source(
+    out: Path, agent: str, obj: str, scale: Scale, seed: int = TRAINING_SEED
+) -> tuple[str, Path]:
+    """The config (``configs/<name>.json``) and the dataset ``agent`` of ``seed`` trains on: the
+    demonstrations, but for DART's BC (the DART demonstrations) and the DAgger rounds (their
+    aggregates, one chain per seed)."""
     if agent == "bc_objc_dart":
         return "bc_objc", dart_dir(out, obj)
     rounds = {dagger_agent(r, scale.dagger_rounds): r for r in range(1, scale.dagger_rounds + 1)}
     if agent in rounds:
-        return "bc_objc", dagger_dir(out, obj, rounds[agent])
+        return "bc_objc", dagger_dir(out, obj, rounds[agent], seed)
     return agent, dataset_dir(out, obj)
 
 
-def expert_labels(out: Path, row: str, obj: str, scale: Scale) -> int:
-    """Frames (expert labels) the BC or policy of ``row`` trained on."""
-    return dataset_frames(training_source(out, EXTRA_ENSEMBLES.get(row, row), obj, scale)[1])
+def expert_labels(out: Path, row: str, obj: str, scale: Scale, seed: int = TRAINING_SEED) -> int:
+    """Frames (expert labels) the BC or policy of ``row`` of ``seed`` trained on."""
+    return dataset_frames(training_source(out, EXTRA_ENSEMBLES.get(row, row), obj, scale, seed)[1])
 
 
 # --------------------------------------------------------------------------------------- stages
@@ -206,9 +255,16 @@ def collect(
 
 
 def lerobot_train_args(
-    config_path: Path, dataset_root: Path, repo_id: str, output_dir: Path, job_name: str, steps: int | None
+    config_path: Path,
+    dataset_root: Path,
+    repo_id: str,
+    output_dir: Path,
+    job_name: str,
+    steps: int | None,
+    seed: int | None = None,
 ) -> list[str]:
-    """The ``lerobot-train`` arguments of one training: a config file, the dataset and the sizes.
+    """The ``lerobot-train`` arguments of one training: a config file, the dataset, the sizes and
+    the training seed (None: the config's own).
 
     Networks train for ``steps`` (None: the config's own); a k-NN's training is indexing, one
     epoch. The loader runs in the training process (``num_workers=0``): two trainings already
@@ -224,47 +280,61 @@ def lerobot_train_args(
         f"--output_dir={output_dir}",
         f"--job_name={job_name}",
         *([f"--steps={steps}"] if steps is not None else []),
+        *([f"--seed={seed}"] if seed is not None else []),
         "--num_workers=0",
         "--save_checkpoint=true",
     ]
 
 
-def train_args(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> list[str]:
+def train_args(
+    out: Path, agent: str, obj: str, scale: Scale, configs: Path, seed: int = TRAINING_SEED
+) -> list[str]:
     """The ``lerobot-train`` arguments of one agent (of Table I, or beside it) on one object."""
-    config, data = training_source(out, agent, obj, scale)
+    config, data = training_source(out, agent, obj, scale, seed)
     return lerobot_train_args(
         configs / f"{config}.json",
         data,
         f"local/chopsticks_{obj}",
-        policy_dir(out, agent, obj),
-        f"{agent}_{obj}",
+        policy_dir(out, agent, obj, seed),
+        f"{agent}_{obj}_seed{seed}",
         scale.chunk_steps if agent in LEROBOT_POLICIES else scale.bc_steps,
+        seed,
     )
 
 
-def train(out: Path, agent: str, obj: str, scale: Scale, configs: Path) -> dict:
+def train(
+    out: Path, agent: str, obj: str, scale: Scale, configs: Path, seed: int, trainer: str = "memory"
+) -> dict:
     """Train one agent; its log goes to ``logs/``."""
-    args = train_args(out, agent, obj, scale, configs)
-    log = out / "logs" / f"train_{agent}_{obj}.log"
-    return run_lerobot_train(args, log, pretrained_path(out, agent, obj))
+    args = train_args(out, agent, obj, scale, configs, seed)
+    log = out / "logs" / f"train_{agent}_{obj}_seed{seed}.log"
+    return run_training(args, log, pretrained_path(out, agent, obj, seed), trainer)
 
 
-def run_lerobot_train(args: list[str], log: Path, checkpoint: Path) -> dict:
-    """``lerobot-train`` itself (its ``main``), run in this worker process so that the imports
-    are paid once per worker, not once per training; raises unless it wrote ``checkpoint``."""
-    from lerobot.scripts import lerobot_train
+def run_training(args: list[str], log: Path, checkpoint: Path, trainer: str = "memory") -> dict:
+    """``lerobot-train`` (its ``main``; ``trainer="lerobot"``) or ``lerobot-chopsticks train``
+    (``"memory"``: the same flags, the same weights, the frames in memory), run in this worker
+    process so that the imports are paid once per worker, not once per training; raises unless it
+    wrote ``checkpoint``."""
+    if trainer == "memory":
+        from lerobot_chopsticks.training.train import main
 
+        command = "lerobot-chopsticks train"
+    else:
+        from lerobot.scripts.lerobot_train import main
+
+        command = "lerobot-train"
     argv = sys.argv
     try:
         with output_to(log):
-            print("lerobot-train " + " ".join(args), flush=True)
-            sys.argv = ["lerobot-train", *args]
-            lerobot_train.main()
+            print(f"{command} " + " ".join(args), flush=True)
+            sys.argv = [command, *args]
+            main()
     finally:
         sys.argv = argv
     if not checkpoint.is_dir():
-        raise RuntimeError(f"lerobot-train wrote no checkpoint {checkpoint}; see {log}")
-    return {"command": "lerobot-train " + " ".join(args)}
+        raise RuntimeError(f"{command} wrote no checkpoint {checkpoint}; see {log}")
+    return {"command": f"{command} " + " ".join(args)}
 
 
 def assemble_ensemble(
@@ -274,16 +344,16 @@ def assemble_ensemble(
     agents: tuple[str, str] = ENSEMBLE_AGENTS,
     name: str = "ensemble",
     bc_from_agent: bool = False,
+    seed: int = TRAINING_SEED,
 ) -> dict:
-    """The Ensemble row ``name`` of ``obj`` over the finished BC and k-NN ``agents`` of ``obj``
-    (:func:`save_ensemble`). The paper's ensemble combines bc_objc_noise and knn_objc, which
-    ensemble.json describes; the ensembles beside Table I take their BC's own settings
-    (``bc_from_agent``: BC+ObjC's, without noise)."""
-    bc_path, knn_path = (pretrained_path(out, agent, obj) for agent in agents)
-    log = out / "logs" / f"train_{name}_{obj}.log"
-    return save_ensemble(
-        configs / "ensemble.json", bc_path, knn_path, pretrained_path(out, name, obj), log, bc_from_agent
-    )
+    """The Ensemble row ``name``'s agent of ``seed`` on ``obj``: the BC of ``agents`` of that seed
+    and its k-NN (one agent: its first seed's) (:func:`save_ensemble`). The paper's ensemble
+    combines bc_objc_noise and knn_objc, which ensemble.json describes; the ensembles beside Table I
+    take their BC's own settings (``bc_from_agent``: BC+ObjC's, without noise)."""
+    bc_path, knn_path = pretrained_path(out, agents[0], obj, seed), pretrained_path(out, agents[1], obj)
+    log = out / "logs" / f"train_{name}_{obj}_seed{seed}.log"
+    target = pretrained_path(out, name, obj, seed)
+    return save_ensemble(configs / "ensemble.json", bc_path, knn_path, target, log, bc_from_agent)
 
 
 def save_ensemble(
@@ -315,34 +385,38 @@ def save_ensemble(
     return {"config": str(config_path), "bc": str(bc_path), "knn": str(knn_path), "alpha": ensemble.alpha}
 
 
-def evaluate(out: Path, row: str, obj: str, scale: Scale) -> dict:
-    """Evaluate one row on one object; writes eval/<row>/<obj>.json and the visited states (.npy)."""
+def evaluate(out: Path, row: str, obj: str, scale: Scale, seed: int = TRAINING_SEED) -> dict:
+    """Evaluate ``row``'s agent of ``seed`` on one object: ``eval_record``, and for the first seed
+    the visited states (``eval/<row>/<obj>_states.npy``, Fig. 4's, which does not grow with seeds)."""
     from lerobot_chopsticks.reproduce.evaluate import evaluate_policy, replay_demonstrations
 
-    with output_to(out / "logs" / f"eval_{row}_{obj}.log"):
+    trials = scale.single_trials if row in SINGLE_AGENT_ROWS else scale.trials
+    with output_to(out / "logs" / f"eval_{row}_{obj}_seed{seed}.log"):
         if row == "replay":
-            result = replay_demonstrations(obj, dataset_dir(out, obj), scale.trials, scale.episode_length)
+            result = replay_demonstrations(obj, dataset_dir(out, obj), trials, scale.episode_length)
         else:
-            path = None if row == "expert" else pretrained_path(out, row, obj)
-            result = evaluate_policy(obj, path, scale.trials, scale.episode_length)
-    target = out / "eval" / row
-    target.mkdir(parents=True, exist_ok=True)
-    np.save(target / f"{obj}_states.npy", result.states.astype(np.float32))
-    (target / f"{obj}.json").write_text(json.dumps(result.to_json(), indent=2))
+            path = None if row == "expert" else pretrained_path(out, row, obj, seed)
+            result = evaluate_policy(obj, path, trials, scale.episode_length)
+    record = eval_record(out, row, obj, seed)
+    record.parent.mkdir(parents=True, exist_ok=True)
+    if seed == TRAINING_SEED:
+        np.save(out / "eval" / row / f"{obj}_states.npy", result.states.astype(np.float32))
+    record.write_text(json.dumps({"training_seed": seed, **result.to_json()}, indent=2))
     return {"success_rate": result.success_rate}
 
 
-def dagger_round(out: Path, obj: str, round_index: int, scale: Scale) -> dict:
-    """DAgger round ``round_index`` of ``obj``: the previous round's agent rolled out and labelled."""
+def dagger_round(out: Path, obj: str, round_index: int, scale: Scale, seed: int = TRAINING_SEED) -> dict:
+    """DAgger round ``round_index`` of ``obj`` in the chain of ``seed``: the previous round's agent
+    rolled out and labelled."""
     from lerobot_chopsticks.reproduce.aggregate import aggregate
 
     previous = dagger_agent(round_index - 1, scale.dagger_rounds)
-    with output_to(out / "logs" / f"dagger_{obj}_round{round_index}.log"):
+    with output_to(out / "logs" / f"dagger_{obj}_round{round_index}_seed{seed}.log"):
         return aggregate(
             obj,
-            pretrained_path(out, previous, obj),
-            dagger_dir(out, obj, round_index - 1),
-            dagger_dir(out, obj, round_index),
+            pretrained_path(out, previous, obj, seed),
+            dagger_dir(out, obj, round_index - 1, seed),
+            dagger_dir(out, obj, round_index, seed),
             f"local/chopsticks_{obj}",
             round_index,
             scale.dagger_episodes,
@@ -350,21 +424,34 @@ def dagger_round(out: Path, obj: str, round_index: int, scale: Scale) -> dict:
         )
 
 
-def report(out: Path, rows: list[str], scale: Scale) -> str:
-    """Table I, the heatmaps and Fig. 4 of the evaluations of ``rows``."""
+def load_records(out: Path, rows: list[str], seeds: list[int]) -> dict[str, dict[str, list[dict]]]:
+    """The evaluation records of ``rows``: row -> object -> one record per agent, in seed order."""
+    return {
+        row: {
+            obj: [json.loads(eval_record(out, row, obj, s).read_text()) for s in row_seeds(row, seeds)]
+            for obj in OBJECTS
+        }
+        for row in rows
+    }
+
+
+def report(out: Path, rows: list[str], scale: Scale, seeds: list[int]) -> str:
+    """Table I, the heatmaps and Fig. 4 of the evaluations of ``rows`` (Fig. 4 of each row's first
+    agent: what it measures, one agent's rollouts against the demonstrations, does not grow with
+    the seeds)."""
     from lerobot.datasets import LeRobotDataset
     from lerobot.utils.constants import OBS_STATE
 
     from lerobot_chopsticks.reproduce.report import plot_heatmaps, plot_shift, shift_table, write_table
 
-    results = {
-        row: {obj: json.loads((out / "eval" / row / f"{obj}.json").read_text()) for obj in OBJECTS}
-        for row in rows
-    }
+    records = load_records(out, rows, seeds)
     beside = [row for row in rows if row in dict(EXTRA_ROWS)]
-    labels = {row: {obj: expert_labels(out, row, obj, scale) for obj in OBJECTS} for row in beside}
-    markdown = write_table(results, out, labels)
-    plot_heatmaps(results, out / "heatmaps.png")
+    labels = {
+        row: {obj: round(np.mean([expert_labels(out, row, obj, scale, s) for s in seeds])) for obj in OBJECTS}
+        for row in beside
+    }
+    markdown = write_table(records, out, labels)
+    plot_heatmaps(records, out / "heatmaps.png")
     demo_states = {
         obj: LeRobotDataset(
             repo_id=f"local/chopsticks_{obj}", root=dataset_dir(out, obj)
@@ -380,6 +467,26 @@ def report(out: Path, rows: list[str], scale: Scale) -> str:
     return markdown
 
 
+def stage_times(out: Path) -> dict[str, dict]:
+    """Where a run's time went: per kind of stage (``collect``, ``train`` of a network, of a k-NN,
+    an ensemble's assembly, ``dagger`` rollouts, ``eval``, ...), how many, their seconds in all
+    and the shortest and longest (a stage's own time in its worker, from its record)."""
+    kinds: dict[str, list[float]] = {}
+    for record in sorted((out / "stages").glob("*.json")):
+        found = json.loads(record.read_text())
+        kind = found["stage"].split(":")[0]
+        if kind == "train":
+            agent = found["stage"].split(":")[1]
+            kind = (
+                "train (k-NN)" if agent.startswith("knn") else "ensemble" if "ensemble" in agent else "train"
+            )
+        kinds.setdefault(kind, []).append(found["seconds"])
+    return {
+        kind: {"stages": len(t), "seconds": round(sum(t), 1), "min": min(t), "max": max(t)}
+        for kind, t in kinds.items()
+    }
+
+
 def noise_gym(out: Path, scale: Scale) -> dict:
     from lerobot_chopsticks.noise_gym import PRESETS, run_noise_experiment
 
@@ -391,7 +498,8 @@ def noise_gym(out: Path, scale: Scale) -> dict:
 # --------------------------------------------------------------------------------------- driver
 def run(cfg: ReproduceConfig) -> int:
     scale = SCALES[cfg.scale]
-    out = cfg.output_dir
+    # Ray's workers may run in another directory (a ray start head's): the jobs get absolute paths.
+    out = cfg.output_dir.resolve() if cfg.jobs == "ray" else cfg.output_dir
     out.mkdir(parents=True, exist_ok=True)
     (out / "scale.json").write_text(json.dumps({"scale": cfg.scale, **asdict(scale)}, indent=2))
     stages = Stages(out)
@@ -415,43 +523,55 @@ def run(cfg: ReproduceConfig) -> int:
         [] if cfg.skip_noise_gym else [Job("noise_gym", noise_gym, (out, scale), (out / "noise_gym",))]
     )
     extra_rows = {row for agent in extra for row in EXTRA_AGENTS[agent]}
-    # Trained by lerobot-train on data the collection wrote; the DAgger rounds and ensembles below.
-    trained = [a for a in AGENTS if a != "ensemble"]
+    seeds = training_seeds(cfg.seeds or scale.seeds)
+    knn = ENSEMBLE_AGENTS[1]
+    # Trained on data the collection wrote (BC+ObjC first: it starts the DAgger chains); then the
+    # DAgger rounds and the ensembles. An interrupted training restarts from scratch.
+    trained = ["bc_objc", *(a for a in AGENTS if a not in ("ensemble", "bc_objc"))]
     trained += [a for a in (*LEROBOT_POLICIES, "bc_objc_dart") if a in extra_rows]
-    train_jobs = [  # an interrupted training restarts from scratch
-        Job(f"train:{a}:{o}", train, (out, a, o, scale, cfg.configs), (policy_dir(out, a, o),))
+    train_jobs = [
+        Job(
+            f"train:{a}:{o}:{s}",
+            train,
+            (out, a, o, scale, cfg.configs, s, cfg.trainer),
+            (policy_dir(out, a, o, s),),
+        )
+        for s in seeds
         for a in trained
         for o in OBJECTS
+        if s in row_seeds(a, seeds)
     ]
     rounds = scale.dagger_rounds if "dagger" in extra else 0
-    for o in OBJECTS:
-        for r in range(1, rounds + 1):
-            agent, previous = dagger_agent(r, rounds), dagger_agent(r - 1, rounds)
-            train_jobs += [
-                Job(
-                    f"dagger:{o}:{r}",
-                    dagger_round,
-                    (out, o, r, scale),
-                    (dagger_dir(out, o, r),),
-                    (f"train:{previous}:{o}",),
-                ),
-                Job(
-                    f"train:{agent}:{o}",
-                    train,
-                    (out, agent, o, scale, cfg.configs),
-                    (policy_dir(out, agent, o),),
-                    (f"dagger:{o}:{r}",),
-                ),
-            ]
+    for s in seeds:
+        for o in OBJECTS:
+            for r in range(1, rounds + 1):
+                agent, previous = dagger_agent(r, rounds), dagger_agent(r - 1, rounds)
+                train_jobs += [
+                    Job(
+                        f"dagger:{o}:{r}:{s}",
+                        dagger_round,
+                        (out, o, r, scale, s),
+                        (dagger_dir(out, o, r, s),),
+                        (f"train:{previous}:{o}:{s}",),
+                    ),
+                    Job(
+                        f"train:{agent}:{o}:{s}",
+                        train,
+                        (out, agent, o, scale, cfg.configs, s, cfg.trainer),
+                        (policy_dir(out, agent, o, s),),
+                        (f"dagger:{o}:{r}:{s}",),
+                    ),
+                ]
     ensembles = {e: parts for e, parts in ENSEMBLES.items() if e == "ensemble" or e in extra_rows}
     ensemble_jobs = [
         Job(
-            f"train:{name}:{o}",
+            f"train:{name}:{o}:{s}",
             assemble_ensemble,
-            (out, o, cfg.configs, (bc, ENSEMBLE_AGENTS[1]), name, bc_from_agent),
-            (policy_dir(out, name, o),),
-            (f"train:{bc}:{o}", f"train:{ENSEMBLE_AGENTS[1]}:{o}"),
+            (out, o, cfg.configs, (bc, knn), name, bc_from_agent, s),
+            (policy_dir(out, name, o, s),),
+            (f"train:{bc}:{o}:{s}", f"train:{knn}:{o}:{seeds[0]}"),
         )
+        for s in seeds
         for name, (bc, bc_from_agent) in ensembles.items()
         for o in OBJECTS
     ]
@@ -461,22 +581,34 @@ def run(cfg: ReproduceConfig) -> int:
     ]
     eval_jobs = [
         Job(
-            f"eval:{row}:{o}",
+            f"eval:{row}:{o}:{s}",
             evaluate,
-            (out, row, o, scale),
-            after=() if row in ("expert", "replay") else (f"train:{row}:{o}",),
+            (out, row, o, scale, s),
+            after=() if row in ("expert", "replay") else (f"train:{row}:{o}:{s}",),
         )
+        for s in seeds
         for row in rows
         for o in OBJECTS
+        if s in row_seeds(row, seeds)
     ]
-    with worker_pool(cfg.workers) as pool:
-        run_jobs(pool, stages, noise_jobs + train_jobs + ensemble_jobs + eval_jobs, "train, evaluate")
+    try:
+        with executor(cfg.jobs, cfg.workers, cfg.ray_address) as pool:
+            run_jobs(pool, stages, noise_jobs + train_jobs + ensemble_jobs + eval_jobs, "train, evaluate")
+    except ExecutorError as err:
+        print(f"lerobot-chopsticks reproduce: {err}", file=sys.stderr)
+        return 2
 
     # Redone when its rows change (extra agents added or left out).
-    stages.run("report", lambda: {"table": report(out, rows, scale)}, inputs={"rows": rows})
+    stages.run(
+        "report", lambda: {"table": report(out, rows, scale, seeds)}, inputs={"rows": rows, "seeds": seeds}
+    )
     print(
-        f"\nTable I (success %, simulation / paper), {cfg.scale} scale, {time.perf_counter() - start:.0f} s:\n"
+        f"\nTable I (success %, simulation / paper), {cfg.scale} scale, {len(seeds)} training seeds, "
+        f"{time.perf_counter() - start:.0f} s:\n"
     )
     print((out / "table_1.md").read_text())
-    print(f"Outputs in {out}: table_1.md/json, heatmaps.png, covariate_shift.png/json, noise_gym/")
+    (out / "stage_times.json").write_text(json.dumps(stage_times(out), indent=2))
+    print(
+        f"Outputs in {out}: table_1.md/json, heatmaps.png, covariate_shift.png/json, stage_times.json, noise_gym/"
+    )
     return 0

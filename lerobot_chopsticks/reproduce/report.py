@@ -1,8 +1,9 @@
 """Table I with the paper's numbers beside ours, the 5 x 5 success heatmaps, and Fig. 4 (shift).
 
-With more trials than the paper's 25, Table I is given twice: over the first pass of the grid
-(the paper's protocol, 25 trials per object) and over every trial, with 95 % Wilson intervals;
-the paper's claims are tested with one-sided Fisher exact tests on the trials pooled over objects.
+A row of Table I is several agents (training seeds), each evaluated on the same grid trials; its
+success is the mean over agents and trials with a two-level bootstrap interval over both
+(:mod:`.seed_stats`). The paper's claims are tested with the agent as the unit (rliable's
+probability of improvement), beside one-sided Fisher exact tests on the trials pooled.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ import numpy as np
 
 from lerobot_chopsticks import objects
 from lerobot_chopsticks.layout import GRID, grid_cell
-from lerobot_chopsticks.reproduce.shift import covariate_shift, pca_basis, relative_pose
+from lerobot_chopsticks.reproduce.seed_stats import outcomes, probability_of_improvement, summarise
+from lerobot_chopsticks.reproduce.shift import ShiftReference, pca_basis, relative_pose
 
 OBJECTS: tuple[str, ...] = tuple(objects.OBJECTS)  # cube, ball20, ball14: the columns of Table I
 # Rows of Table I: key, label. The trained agents' keys are the names of their configs/ files.
@@ -59,7 +61,6 @@ PAPER_TABLE_I: dict[str, dict[str, float]] = {
     "knn_objc": {"cube": 84, "ball20": 64, "ball14": 12, "all": 53.3},
     "ensemble": {"cube": 96, "ball20": 84, "ball14": 60, "all": 80.0},
 }
-PAPER_TRIALS = 25  # trials per object in the paper: one visit of each grid cell
 # The paper's claims as (better, worse, claim), each tested on the trials pooled over objects.
 CLAIMS: tuple[tuple[str, str, str], ...] = (
     ("bc_objc", "bc_robotc", "the object frame helps BC"),
@@ -85,31 +86,34 @@ def wilson(successes: int, n: int) -> tuple[float, float]:
     return (round(100 * ci.low, 1), round(100 * ci.high, 1))
 
 
-def pooled(results: dict[str, dict[str, dict]], key: str, first: int | None = None) -> list[bool]:
-    """Every trial of agent ``key`` (the first ``first`` of each object if given), objects pooled."""
-    return [ok for obj in OBJECTS for ok in results[key][obj]["successes"][:first]]
+def matrices(records: dict[str, dict[str, list[dict]]], key: str) -> dict[str, np.ndarray]:
+    """Row ``key``'s (agents x trials) 0/1 outcomes per object (:func:`.seed_stats.outcomes`)."""
+    return {obj: outcomes(records[key][obj]) for obj in OBJECTS}
 
 
 def table_rows(
-    results: dict[str, dict[str, dict]],
-    first: int | None = None,
+    records: dict[str, dict[str, list[dict]]],
     rows_of=ROWS,
     labels: dict[str, dict[str, int]] | None = None,
 ) -> list[dict]:
-    """One row per agent of ``rows_of``: our success per object and pooled (over the first
-    ``first`` trials of each object if given), with 95 % intervals and trial counts, the paper's
-    beside (None for a row the paper does not have) and, given ``labels``, the expert labels
-    (frames) each row's agent trained on per object."""
+    """One row per row key of ``rows_of``: our success per object and pooled over the agents
+    (training seeds) and their trials (:func:`.seed_stats.summarise`: mean, 95 % interval, IQM,
+    each agent's rate), the paper's beside (None for a row the paper does not have) and, given ``labels``, the
+    expert labels (frames) each row's agents trained on per object (mean over the agents)."""
     rows = []
     for key, label in rows_of:
-        trials = {obj: results[key][obj]["successes"][:first] for obj in OBJECTS}
-        trials["all"] = pooled(results, key, first)
+        per_object = matrices(records, key)
+        stats = {obj: summarise([m]) for obj, m in per_object.items()}
+        stats["all"] = summarise(list(per_object.values()))
         row = {
             "agent": key,
             "label": label,
-            "sim": {c: 100.0 * float(np.mean(t)) for c, t in trials.items()},
-            "ci95": {c: wilson(sum(t), len(t)) for c, t in trials.items()},
-            "trials": {c: len(t) for c, t in trials.items()},
+            "training_seeds": [r.get("training_seed") for r in records[key][OBJECTS[0]]],
+            **{
+                field: {c: s[field] for c, s in stats.items()}
+                for field in ("mean", "ci95", "iqm", "per_agent")
+            },
+            "trials_per_agent": {c: s["trials_per_agent"] for c, s in stats.items()},
             "paper": PAPER_TABLE_I.get(key),
         }
         if labels is not None:
@@ -118,37 +122,56 @@ def table_rows(
     return rows
 
 
-def claim_tests(results: dict[str, dict[str, dict]]) -> list[dict]:
-    """Each of the paper's :data:`CLAIMS` on the pooled trials: counts and the one-sided Fisher p."""
+def claim_tests(records: dict[str, dict[str, list[dict]]]) -> list[dict]:
+    """Each of the paper's :data:`CLAIMS` with the agent (training seed) as the unit: rliable's
+    probability of improvement over the per-object rates, with its interval (the claim holds when
+    the interval is above 0.5); beside it the one-sided Fisher test on every trial pooled."""
     from scipy.stats import fisher_exact
 
     tests = []
     for better, worse, claim in CLAIMS:
-        trials = {key: pooled(results, key) for key in (better, worse)}
-        counts = {key: (sum(t), len(t)) for key, t in trials.items()}
+        x, y = matrices(records, better), matrices(records, worse)
+        counts = {
+            key: (int(sum(m.sum() for m in mats.values())), int(sum(m.size for m in mats.values())))
+            for key, mats in ((better, x), (worse, y))
+        }
         (k1, n1), (k2, n2) = counts[better], counts[worse]
-        p = fisher_exact([[k1, n1 - k1], [k2, n2 - k2]], alternative="greater").pvalue
+        improvement = probability_of_improvement(x, y)
         tests.append(
-            {"claim": claim, "better": better, "worse": worse, "successes": counts, "p_one_sided": float(p)}
+            {
+                "claim": claim,
+                "better": better,
+                "worse": worse,
+                "agents": {better: len(records[better][OBJECTS[0]]), worse: len(records[worse][OBJECTS[0]])},
+                "successes": counts,
+                "probability_of_improvement": improvement,
+                "holds": improvement["ci95"][0] > 0.5,
+                "p_one_sided": float(
+                    fisher_exact([[k1, n1 - k1], [k2, n2 - k2]], alternative="greater").pvalue
+                ),
+            }
         )
     return tests
 
 
-def table_markdown(rows: list[dict], intervals: bool = False) -> str:
-    """The paper's layout (ours / paper, %; ours alone for rows the paper does not have); with
-    ``intervals``, ours with its 95 % interval."""
+def table_markdown(rows: list[dict]) -> str:
+    """The paper's layout, ours as the mean over agents and trials with its 95 % interval (/ the
+    paper's, for its rows), the IQM of the agents' rates and the agents x trials per object."""
     paper = " / paper" if rows[0]["paper"] else ""
     header = ["Method", *(f"{objects.OBJECTS[c].label} sim{paper}" for c in OBJECTS), f"All sim{paper}"]
+    header += ["IQM, all", "agents x trials"]
     if "labels" in rows[0]:
         header.append("expert labels, " + " / ".join(OBJECTS))
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
         cells = []
         for c in (*OBJECTS, "all"):
-            ours = f"{row['sim'][c]:.1f}"
-            if intervals:
-                ours += " [{:.0f}, {:.0f}]".format(*row["ci95"][c])
+            ours = "{:.1f} [{:.0f}, {:.0f}]".format(row["mean"][c], *row["ci95"][c])
             cells.append(f"{ours} / {row['paper'][c]:g}" if paper else ours)
+        cells += [
+            f"{row['iqm']['all']:.1f}",
+            f"{len(row['per_agent']['all'])} x {row['trials_per_agent']['cube']}",
+        ]
         if "labels" in row:
             cells.append(" / ".join(f"{row['labels'][c]:,}".replace(",", " ") for c in OBJECTS))
         lines.append("| " + " | ".join([row["label"], *cells]) + " |")
@@ -157,59 +180,57 @@ def table_markdown(rows: list[dict], intervals: bool = False) -> str:
 
 def claims_markdown(tests: list[dict]) -> str:
     labels = dict(ROWS)
-    lines = ["| the paper's claim | ours, pooled over objects | one-sided Fisher p |", "|---|---|---|"]
+    lines = [
+        "| the paper's claim | agents a side | ours, every trial pooled | P(better > worse) [95 %], agent as unit "
+        "| holds | one-sided Fisher p, trials |",
+        "|---|---|---|---|---|---|",
+    ]
     for t in tests:
         (k1, n1), (k2, n2) = t["successes"][t["better"]], t["successes"][t["worse"]]
         rates = f"{labels[t['better']]} {k1}/{n1} vs {labels[t['worse']]} {k2}/{n2}"
-        lines.append(f"| {t['claim']} | {rates} | {t['p_one_sided']:.2g} |")
+        poi = t["probability_of_improvement"]
+        agents = f"{t['agents'][t['better']]} vs {t['agents'][t['worse']]}"
+        interval = "{:.2f} [{:.2f}, {:.2f}]".format(poi["probability"], *poi["ci95"])
+        holds = "yes" if t["holds"] else "no"
+        lines.append(f"| {t['claim']} | {agents} | {rates} | {interval} | {holds} | {t['p_one_sided']:.2g} |")
     return "\n".join(lines) + "\n"
 
 
-def extra_rows(results: dict[str, dict[str, dict]]) -> tuple[tuple[str, str], ...]:
-    """The rows of :data:`EXTRA_ROWS` that ``results`` has."""
-    return tuple((key, label) for key, label in EXTRA_ROWS if key in results)
+def extra_rows(records: dict) -> tuple[tuple[str, str], ...]:
+    """The rows of :data:`EXTRA_ROWS` that ``records`` has."""
+    return tuple((key, label) for key, label in EXTRA_ROWS if key in records)
 
 
 def write_table(
-    results: dict[str, dict[str, dict]], out_dir: Path, labels: dict[str, dict[str, int]] | None = None
+    records: dict[str, dict[str, list[dict]]], out_dir: Path, labels: dict[str, dict[str, int]] | None = None
 ) -> str:
-    """Write table_1.md and table_1.json (first pass, every trial, the claims, and the rows beside
-    Table I if evaluated, with the expert ``labels`` each row's agent trained on); return the markdown."""
-    extras = extra_rows(results)
-    n = min(len(results[key][obj]["successes"]) for key, _ in (*ROWS, *extras) for obj in OBJECTS)
-
-    def passes(title: str, rows_of, labels=None) -> tuple[dict, list[str]]:
-        """The first pass and, with more trials, every trial: as JSON rows and as markdown."""
-        first = table_rows(results, PAPER_TRIALS, rows_of, labels)
-        json_rows = {"first_pass": first, "every_trial": None}
-        parts = [title.format(first=min(n, PAPER_TRIALS)), table_markdown(first)]
-        if n > PAPER_TRIALS:
-            json_rows["every_trial"] = table_rows(results, rows_of=rows_of, labels=labels)
-            parts += [
-                f"\nEvery trial ({n} per object), with 95 % Wilson intervals:\n\n",
-                table_markdown(json_rows["every_trial"], True),
-            ]
-        return json_rows, parts
-
-    table, parts = passes(
-        "Success (%), simulation / paper, the first {first} trials per object (the paper's protocol):\n\n",
-        ROWS,
-    )
-    tests = claim_tests(results)
-    parts += ["\nThe paper's claims, every trial pooled over the objects:\n\n", claims_markdown(tests)]
-    beside = {}
-    if extras:
-        beside, beside_parts = passes(
-            "\nBeside Table I (not in the paper), the same trials; each ensemble's k-NN is k-NN+ObjC on the "
-            "demonstrations. Success (%), the first {first} trials per object:\n\n",
-            extras,
-            labels,
-        )
-        parts += beside_parts
+    """Write table_1.md and table_1.json (Table I over the agents and their trials, the claims,
+    and the rows beside Table I if evaluated, with the expert ``labels`` each row's agents trained
+    on); return the markdown. ``records``: row -> object -> one evaluation record per agent."""
+    table = table_rows(records)
+    tests = claim_tests(records)
+    parts = [
+        "Success (%), simulation / paper: the mean over every agent (training seed) of a row and its "
+        "grid trials, with a 95 % bootstrap interval over both (agents resampled, then trials); the "
+        "IQM of the agents' success rates beside:\n\n",
+        table_markdown(table),
+        "\nThe paper's claims, the agent as the unit (rliable's probability of improvement over the "
+        "per-object success rates, averaged over the objects; it holds when its interval is above "
+        "0.5), beside the trial-level test:\n\n",
+        claims_markdown(tests),
+    ]
+    beside = []
+    if extras := extra_rows(records):
+        beside = table_rows(records, extras, labels)
+        parts += [
+            "\nBeside Table I (not in the paper), the same trials; each ensemble's k-NN is k-NN+ObjC on "
+            "the demonstrations. Success (%):\n\n",
+            table_markdown(beside),
+        ]
     markdown = "".join(parts)
     (out_dir / "table_1.md").write_text(markdown)
     (out_dir / "table_1.json").write_text(
-        json.dumps({**table, "claims": tests, "beside_table_1": beside}, indent=2)
+        json.dumps({"table_1": table, "claims": tests, "beside_table_1": beside}, indent=2)
     )
     return markdown
 
@@ -225,42 +246,52 @@ def success_grid(successes: list[bool], seeds: list[int]) -> np.ndarray:
     return np.divide(hits, visits, out=np.full((size, size), np.nan), where=visits > 0)
 
 
-def plot_heatmaps(results: dict[str, dict[str, dict]], path: Path) -> None:
-    """A 5 x 5 success map per agent (rows, LeRobot's policies last) and object (columns); the
-    robot sits below each map."""
+def plot_heatmaps(records: dict[str, dict[str, list[dict]]], path: Path) -> None:
+    """A 5 x 5 success map per row (rows, LeRobot's policies last) and object (columns), over every
+    agent's trials (the robot sits below each map), and a strip of each agent's success per object."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = (*ROWS, *extra_rows(results))
-    fig, axes = plt.subplots(len(rows), len(OBJECTS), figsize=(2.2 * len(OBJECTS), 2.0 * len(rows)))
+    rows = (*ROWS, *extra_rows(records))
+    fig, axes = plt.subplots(len(rows), len(OBJECTS) + 1, figsize=(2.2 * (len(OBJECTS) + 1), 2.0 * len(rows)))
     for i, (key, label) in enumerate(rows):
         for j, obj in enumerate(OBJECTS):
             ax = axes[i, j]
-            res = results[key][obj]
+            agents = records[key][obj]
+            successes = [ok for r in agents for ok in r["successes"]]
             if key == "replay":  # demonstrations were placed at random: no grid
-                xy = np.asarray(res["object_xy"]).reshape(-1, 2)
-                ax.scatter(xy[:, 1], xy[:, 0], c=res["successes"], cmap="RdYlGn", vmin=0, vmax=1, s=30)
+                xy = np.asarray([p for r in agents for p in r["object_xy"]]).reshape(-1, 2)
+                ax.scatter(xy[:, 1], xy[:, 0], c=successes, cmap="RdYlGn", vmin=0, vmax=1, s=30)
                 ax.set_xlim(0.1, -0.1)
                 ax.set_ylim(0.4, 0.6)
             else:
-                grid = success_grid(res["successes"], res["seeds"])
+                grid = success_grid(successes, [seed for r in agents for seed in r["seeds"]])
                 ax.imshow(grid[:, ::-1], cmap="RdYlGn", vmin=0, vmax=1, origin="lower")
             ax.set_xticks([])
             ax.set_yticks([])
-            ax.set_title(f"{label} · {obj} · {res['success_rate']:.0f}%", fontsize=7)
-    fig.suptitle("Success per object placement (green = success; robot at the bottom)", fontsize=9)
-    fig.tight_layout()
+            ax.set_title(f"{label} · {obj} · {100 * np.mean(successes):.0f}%", fontsize=7)
+        strip = axes[i, -1]
+        for j, obj in enumerate(OBJECTS):
+            rates = [100 * np.mean(r["successes"]) for r in records[key][obj]]
+            strip.scatter(np.full(len(rates), j) + np.linspace(-0.15, 0.15, len(rates)), rates, s=12)
+        strip.set_xticks(range(len(OBJECTS)), OBJECTS, fontsize=6)
+        strip.set_ylim(-5, 105)
+        strip.tick_params(labelsize=6)
+        strip.set_title(f"{label} · each agent (%)", fontsize=7)
+    fig.suptitle(
+        "Success per object placement over every agent (green = success; robot at the bottom)", fontsize=9
+    )
+    fig.tight_layout(rect=(0, 0, 1, 0.99))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
 def shift_table(states: dict[str, dict[str, np.ndarray]], demo_states: dict[str, np.ndarray]) -> dict:
     """Covariate shift (see :mod:`~lerobot_chopsticks.reproduce.shift`) of every agent and object."""
-    return {
-        key: {obj: covariate_shift(states[key][obj], demo_states[obj]) for obj in OBJECTS} for key in states
-    }
+    references = {obj: ShiftReference(demo_states[obj]) for obj in OBJECTS}
+    return {key: {obj: references[obj].shift(states[key][obj]) for obj in OBJECTS} for key in states}
 
 
 def plot_shift(

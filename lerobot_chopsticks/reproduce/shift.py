@@ -20,25 +20,30 @@ def relative_pose(states: np.ndarray) -> np.ndarray:
     return state_to_object_frame(torch.as_tensor(states, dtype=torch.float64)).numpy()[:, POSE]
 
 
-def nearest_distances(queries: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """Euclidean distance from each query row to its nearest reference row (exact, k-d tree:
-    brute force over a paper-scale run's ~10^5 x 10^5 state pairs per object takes many minutes)."""
-    from scipy.spatial import cKDTree
+class ShiftReference:
+    """The demonstrations of one object as the reference of :func:`covariate_shift`: their spread
+    and k-d tree built once, then queried for every row (a paper-scale run has ~10^5 demonstration
+    states per object: the tree takes longer to build than one row's query)."""
 
-    if len(queries) == 0:
-        return np.empty(0)
-    distances, _ = cKDTree(np.asarray(reference, dtype=np.float64)).query(
-        np.asarray(queries, dtype=np.float64)
-    )
-    return distances
+    def __init__(self, demo_states: np.ndarray):
+        from scipy.spatial import cKDTree
+
+        demo = relative_pose(demo_states)
+        self.scale = demo.std(axis=0)
+        self.scale[self.scale == 0] = 1.0
+        self.tree = cKDTree(demo / self.scale)
+
+    def shift(self, rollout_states: np.ndarray) -> float:
+        """Mean nearest-demonstration distance of the rollout states, in demo-spread units."""
+        if len(rollout_states) == 0:
+            return float("nan")
+        distances, _ = self.tree.query(relative_pose(rollout_states) / self.scale, workers=-1)
+        return float(distances.mean())
 
 
 def covariate_shift(rollout_states: np.ndarray, demo_states: np.ndarray) -> float:
     """Mean nearest-demonstration distance of the rollout states, in demo-spread units."""
-    demo = relative_pose(demo_states)
-    scale = demo.std(axis=0)
-    scale[scale == 0] = 1.0
-    return float(nearest_distances(relative_pose(rollout_states) / scale, demo / scale).mean())
+    return ShiftReference(demo_states).shift(rollout_states)
 
 
 def pca_basis(points: np.ndarray, n_components: int = 2) -> tuple[np.ndarray, np.ndarray]:

@@ -29,6 +29,7 @@ from torch import Tensor
 
 from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble import BCKnnEnsembleConfig
 from lerobot_chopsticks.policies.common.bc import BCNetwork, bc_loss, noise_scales
+from lerobot_chopsticks.policies.common.checkpoint import CheckedLoad
 from lerobot_chopsticks.policies.common.knn import (
     EPISODE_INDEX_KEY,
     FRAME_INDEX_KEY,
@@ -44,7 +45,7 @@ logger = logging.getLogger(__name__)
 CALIBRATION_QUERIES = 5000  # held-out frames whose neighbour distances calibrate alpha
 
 
-class BCKnnEnsemblePolicy(PreTrainedPolicy):
+class BCKnnEnsemblePolicy(CheckedLoad, PreTrainedPolicy):
     """BC where the state is close to the demonstrations, k-NN where it has drifted away."""
 
     config_class = BCKnnEnsembleConfig
@@ -99,6 +100,10 @@ class BCKnnEnsemblePolicy(PreTrainedPolicy):
         knn.index.finalize()
         ensemble.index.load_state_dict(knn.index.state_dict())
         return ensemble
+
+    def check_loaded(self) -> None:
+        self.network.check_loaded()
+        self.index.check_loaded()
 
     def get_optim_params(self) -> Any:
         return self.network.parameters()

@@ -6,6 +6,7 @@
 - ``bc``: the BC network, its loss and its noise injection;
 - ``knn``: the k-NN's features, k-d tree, index and state history;
 - ``stats``: the dataset's states and their statistics in the policy's frame;
+- ``checkpoint``: the check of the weights a policy loads, naming the file;
 - ``processors``: the processor factory (the frame pair) that their ``processor_*`` modules name.
 
 ``noise_bc``, ``knn`` and ``bc_knn_ensemble`` import from here; no policy imports another one's

@@ -91,6 +91,17 @@ class BCNetwork(nn.Module):
             )
         self._stats_checked = True
 
+    def check_loaded(self) -> None:
+        """Raise ValueError naming the first non-finite value of the (loaded) state statistics."""
+        for name in ("state_mean", "state_std"):
+            values = getattr(self, name)
+            bad = torch.nonzero(~torch.isfinite(values)).flatten()
+            if bad.numel():
+                dim = int(bad[0])
+                raise ValueError(
+                    f"network.{name}[{STATE_NAMES[dim]}] is {float(values[dim])}; the state statistics must be finite"
+                )
+
     def forward(self, state: Tensor) -> Tensor:
         return self.pose_from_output(state, self.mlp(self.normalise(state)))
 

@@ -158,6 +158,21 @@ class KnnIndex(nn.Module):
         self._features = self._tree = None
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
+    def check_loaded(self) -> None:
+        """Raise ValueError unless the buffers (of a checkpoint) hold one row per frame each, and some."""
+        rows = len(self)
+        expected = {"states": (rows, STATE_DIM), "actions": (rows, ACTION_DIM), "frame_index": (rows,)}
+        expected["episode_index"] = (rows,)
+        shapes = {name: tuple(getattr(self, name).shape) for name in self._BUFFERS}
+        if shapes != expected:
+            found = ", ".join(f"index.{name} {' x '.join(map(str, shape))}" for name, shape in shapes.items())
+            raise ValueError(
+                f"the k-NN index's buffers disagree ({found}); expected one row per frame in each, "
+                f"{STATE_DIM} state and {ACTION_DIM} action values"
+            )
+        if rows == 0:
+            raise ValueError("the k-NN index is empty (the checkpoint of a k-NN that indexed no frame)")
+
     def add(self, state: Tensor, action: Tensor, frame_index: Tensor, episode_index: Tensor) -> None:
         """Queue the frames (states (B, 11), actions (B, 8)) that are neither indexed nor queued yet."""
         frame_index = frame_index.reshape(-1).long().cpu()

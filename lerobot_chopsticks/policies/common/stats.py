@@ -23,7 +23,8 @@ def read_states(meta: LeRobotDatasetMetadata) -> np.ndarray:
     """All ``observation.state`` rows (N, 11) of a local dataset, in frame-index order; all finite."""
     from lerobot.datasets.io_utils import load_nested_dataset
 
-    table = load_nested_dataset(meta.root / "data").with_format("numpy")
+    # One batched read ([:]): a column read as table[OBS_STATE] formats every row on its own.
+    table = load_nested_dataset(meta.root / "data").with_format("numpy")[:]
     states = np.asarray(table[OBS_STATE], dtype=np.float64)
     if states.ndim != 2 or states.shape[1] != STATE_DIM:
         raise ValueError(

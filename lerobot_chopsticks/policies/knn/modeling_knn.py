@@ -21,6 +21,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor, nn
 
+from lerobot_chopsticks.policies.common.checkpoint import CheckedLoad
 from lerobot_chopsticks.policies.common.knn import (
     EPISODE_INDEX_KEY,
     FRAME_INDEX_KEY,
@@ -31,7 +32,7 @@ from lerobot_chopsticks.policies.common.knn import (
 from lerobot_chopsticks.policies.knn.configuration_knn import KnnConfig
 
 
-class KnnPolicy(PreTrainedPolicy):
+class KnnPolicy(CheckedLoad, PreTrainedPolicy):
     """k-NN over the demonstration frames, in the robot or the object frame."""
 
     config_class = KnnConfig
@@ -45,6 +46,9 @@ class KnnPolicy(PreTrainedPolicy):
         # LeRobot's training loop needs a parameter to optimise and a loss to backpropagate;
         # the k-NN learns nothing, so the loss is 0 * this.
         self.train_anchor = nn.Parameter(torch.zeros(()))
+
+    def check_loaded(self) -> None:
+        self.index.check_loaded()
 
     def get_optim_params(self) -> Any:
         return [self.train_anchor]

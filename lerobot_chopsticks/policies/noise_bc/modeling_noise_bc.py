@@ -14,11 +14,12 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
 from lerobot_chopsticks.policies.common.bc import BCNetwork, bc_loss, noise_scales
+from lerobot_chopsticks.policies.common.checkpoint import CheckedLoad
 from lerobot_chopsticks.policies.common.stats import frame_state_stats
 from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import NoiseBCConfig
 
 
-class NoiseBCPolicy(PreTrainedPolicy):
+class NoiseBCPolicy(CheckedLoad, PreTrainedPolicy):
     """Behaviour cloning with noise injection; ``noise_eta = 0`` is plain BC."""
 
     config_class = NoiseBCConfig
@@ -32,6 +33,9 @@ class NoiseBCPolicy(PreTrainedPolicy):
         self.register_buffer("noise_scales", noise_scales(config), persistent=False)
         if dataset_meta is not None:
             self.network.set_state_stats(frame_state_stats(dataset_meta, config.frame))
+
+    def check_loaded(self) -> None:
+        self.network.check_loaded()
 
     def get_optim_params(self) -> Any:
         return self.parameters()

@@ -44,6 +44,10 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
     def __init__(self, config: ChopsticksRobotConfig):
         super().__init__(config)
         self.config = config
+        if config.episode_files:
+            from lerobot_chopsticks.data.episode_files import close_each_episode
+
+            close_each_episode()
         self.steps_per_action = FPS // config.fps
         self.env = None  # ChopsticksEnv while connected
         self._viewer = None  # mujoco.viewer.Handle with --robot.viewer=true

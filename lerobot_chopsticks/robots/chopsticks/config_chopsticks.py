@@ -42,6 +42,9 @@ class ChopsticksRobotConfig(RobotConfig):
     camera_height: int = DEFAULTS.height
     # Open MuJoCo's interactive viewer on the simulation, updated every control step (needs a display).
     viewer: bool = False
+    # Recording: close each saved episode in files of its own, so a killed lerobot-record keeps the
+    # episodes it saved (LeRobot's default keeps them in one open file; docs/DATA.md).
+    episode_files: bool = False
 
     def __post_init__(self):
         super().__post_init__()
