@@ -14,4 +14,4 @@ lint: setup
 	.venv/bin/ruff format --check .
 
 test: lint
-	MUJOCO_GL=egl .venv/bin/python -m pytest -q
+	MUJOCO_GL=egl .venv/bin/python -m pytest -q -n auto --dist loadfile

@@ -87,15 +87,13 @@ def main(argv: list[str] | None = None) -> int:
             sub.add_parser(name, help=help_text)
         parser.parse_args(argv[:1])  # prints the help, or the error, and exits
     name, module_name, class_name = argv[0], *COMMANDS[argv[0]][:2]
-    module = importlib.import_module(module_name)
-    if class_name is None:
-        sys.argv = [f"lerobot-chopsticks {name}", *argv[1:]]
-        run = module.main
-    else:
+    try:  # a Ctrl-C while LeRobot and torch are imported (seconds) is one line too
+        module = importlib.import_module(module_name)
+        if class_name is None:
+            sys.argv = [f"lerobot-chopsticks {name}", *argv[1:]]
+            return int(module.main() or 0)
         cfg = parse_config(getattr(module, class_name), argv[1:], f"lerobot-chopsticks {name}")
-        run = lambda: module.run(cfg)  # noqa: E731
-    try:
-        return int(run() or 0)
+        return int(module.run(cfg) or 0)
     except KeyboardInterrupt:  # a command that writes says what it kept; this is for the others
         print(f"lerobot-chopsticks {name}: interrupted", file=sys.stderr)
         return 130

@@ -45,5 +45,10 @@ def test_tiny_bench_sim_reports_figures_beside_their_floors(tmp_path):
             "expert_act_over_replay",
         ):
             assert figures[key] > 0, (clock, key)
+    # On the process's CPU clock (other processes do not count): the env step holds the five
+    # physics steps and more, and costs less with the IK's answers handed back.
+    cpu = step["cpu"]
+    assert cpu["replay_mj_step_x5_us"] < cpu["env_step_us"] and cpu["replay_over_env_step"] < 1
+    assert cpu["env_step_no_ik_us"] < cpu["env_step_us"]
     assert found["ik"]["control"]["n"] == 40
     assert set(found["success"]["mean"]) == {"cube", "ball20", "ball14"}

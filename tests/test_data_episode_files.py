@@ -72,3 +72,27 @@ def test_with_episode_files_the_saved_episodes_load(killed):
     states = np.stack(dataset.hf_dataset["observation.state"])[:, 0]
     np.testing.assert_array_equal(states, np.r_[np.arange(40), 1000 + np.arange(40)])
     assert len(list((killed / "episode_files/data").glob("*/*.parquet"))) == 2  # a file per episode
+
+
+def test_metadata_json_is_replaced_whole_or_not_at_all(tmp_path):
+    """info.json and stats.json are written at every save: a writer that dies half-way leaves the
+    previous file, and no temporary folder behind."""
+    from lerobot_chopsticks.data.episode_files import _replacing
+
+    def half_written(data, root):
+        path = root / "meta/info.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(data[:5])
+        raise OSError("killed")
+
+    def whole(data, root):
+        path = root / "meta/info.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(data)
+
+    (tmp_path / "meta").mkdir()
+    _replacing(whole, "meta/info.json")('{"total_episodes": 1}', tmp_path)
+    with pytest.raises(OSError, match="killed"):
+        _replacing(half_written, "meta/info.json")('{"total_episodes": 2}', tmp_path)
+    assert (tmp_path / "meta/info.json").read_text() == '{"total_episodes": 1}'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["meta"]

@@ -198,7 +198,9 @@ def test_config_settings_are_checked(settings, message):
 
 
 def test_config_accepts_the_bounds():
-    BCKnnEnsembleConfig(alpha=0.0, alpha_quantile=1.0, alpha_holdout_fraction=0.5)
+    """The bounds themselves are valid, and kept as given (alpha 0: always the k-NN)."""
+    config = BCKnnEnsembleConfig(alpha=0.0, alpha_quantile=1.0, alpha_holdout_fraction=0.5)
+    assert (config.alpha, config.alpha_quantile, config.alpha_holdout_fraction) == (0.0, 1.0, 0.5)
 
 
 def test_calibration_needs_two_episodes():
@@ -231,6 +233,8 @@ def test_knn_shares_cut_each_trace_at_its_episodes_end():
     episode_index = np.array([0, 0, 0, 1, 1, 1, 1, 1])
     assert knn_shares(traces, episode_index, episodes=2) == [0.5, 0.5]
     assert knn_shares(traces, episode_index, episodes=1) == [0.5]
+    with pytest.raises(ValueError, match=r"^the ensemble traced 1 episodes of 2$"):
+        knn_shares(traces[:1], episode_index, episodes=2)  # never an episode dropped silently
 
 
 def test_a_trace_records_which_steps_followed_the_knn(trained, dataset):

@@ -47,7 +47,7 @@ def _run_toy_jobs(out: Path, kind: str, address: str | None = None) -> tuple[dic
 
 
 @pytest.fixture
-def ray_head():
+def ray_head(ray_alone):
     """A Ray head of 2 CPUs started by ``ray start``, as on a cluster: its workers import the
     package from its environment. ``ray stop --force`` stops every Ray instance of this machine."""
     pytest.importorskip("ray")
@@ -56,7 +56,8 @@ def ray_head():
     start = [ray_cli, "start", "--head", f"--port={port}", "--num-cpus=2"]
     start += ["--include-dashboard=false", "--disable-usage-stats"]
     try:
-        subprocess.run(start, env=ENV, check=True, capture_output=True, timeout=180)
+        started = subprocess.run(start, env=ENV, capture_output=True, text=True, timeout=180)
+        assert started.returncode == 0, f"ray start failed:\n{started.stdout}\n{started.stderr}"
         yield f"127.0.0.1:{port}"
     finally:
         subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=180)

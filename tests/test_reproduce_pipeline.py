@@ -284,7 +284,7 @@ def test_a_job_waits_for_the_stages_it_comes_after(tmp_path):
 
 
 @pytest.mark.slow
-def test_the_jobs_on_ray_give_the_local_pools_agents_and_evaluations(tiny_run, tmp_path):
+def test_the_jobs_on_ray_give_the_local_pools_agents_and_evaluations(tiny_run, tmp_path, ray_alone):
     """A tiny run of one seed as Ray tasks (a local Ray instance of two CPUs) against the module's
     run on the local pool: the same checkpoints and the same trials, seed 1000's."""
     from lerobot_chopsticks.reproduce.pipeline import eval_record, pretrained_path

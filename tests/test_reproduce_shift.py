@@ -3,7 +3,13 @@
 import numpy as np
 import pytest
 
-from lerobot_chopsticks.reproduce.shift import ShiftReference, covariate_shift, pca_basis, relative_pose
+from lerobot_chopsticks.reproduce.shift import (
+    SAMPLE,
+    ShiftReference,
+    covariate_shift,
+    pca_basis,
+    relative_pose,
+)
 
 
 def state(tip, obj=(0.0, 0.0, 0.0), opening=0.0):
@@ -24,6 +30,17 @@ def test_one_reference_serves_every_row_and_matches_brute_force():
     assert reference.shift(rollouts) == pytest.approx(brute.mean(), rel=1e-12)
     assert reference.shift(rollouts[:50]) == covariate_shift(rollouts[:50], demos)
     assert np.isnan(reference.shift(np.empty((0, 11))))
+
+
+def test_many_rollout_states_are_sampled_and_the_estimate_holds():
+    rng = np.random.default_rng(2)
+    demos = rng.normal(size=(2000, 11))
+    rollouts = rng.normal(size=(4 * SAMPLE, 11)) * 1.5
+    reference = ShiftReference(demos)
+    every_state = reference.tree.query(relative_pose(rollouts) / reference.scale)[0].mean()
+    estimate = reference.shift(rollouts)
+    assert estimate != every_state and estimate == pytest.approx(every_state, rel=0.01)
+    assert reference.shift(rollouts) == estimate  # a fixed sample: the report is reproducible
 
 
 def test_covariate_shift_by_hand():

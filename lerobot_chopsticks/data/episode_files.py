@@ -19,7 +19,10 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import os
+import tempfile
 from collections.abc import Iterator
+from pathlib import Path
 
 _installed = False
 
@@ -33,8 +36,10 @@ def close_each_episode() -> None:
     global _installed
     if _installed:
         return
+    from lerobot.datasets import dataset_metadata, dataset_writer
     from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
     from lerobot.datasets.dataset_writer import DatasetWriter
+    from lerobot.datasets.utils import INFO_PATH, STATS_PATH
 
     save_data = DatasetWriter._save_episode_data
     save_video = DatasetWriter._save_episode_video
@@ -58,6 +63,11 @@ def close_each_episode() -> None:
             save_metadata(self, *args, **kwargs)
         self._close_writer()  # flushes the buffer and writes the footer
 
+    # info.json and stats.json are rewritten at every save; a kill in the middle left an empty
+    # info.json and a root that does not load (experiments/kill_recording.py): write them whole.
+    dataset_metadata.write_info = _replacing(dataset_metadata.write_info, INFO_PATH)
+    dataset_metadata.write_stats = _replacing(dataset_metadata.write_stats, STATS_PATH)
+    dataset_writer.write_info = dataset_metadata.write_info
     DatasetWriter._save_episode_data = save_episode_data
     DatasetWriter._save_episode_video = save_episode_video
     LeRobotDatasetMetadata._save_episode_metadata = save_episode_metadata
@@ -73,3 +83,18 @@ def _no_size_limit(info, limit: str) -> Iterator[None]:
         yield
     finally:
         setattr(info, limit, value)
+
+
+def _replacing(write, relative: str):
+    """LeRobot's ``write(data, root)`` of ``root / relative`` made atomic: it writes into a fresh
+    folder in ``root`` (same file system), whose file then replaces the target in one rename."""
+
+    @functools.wraps(write)
+    def write_whole(data, root: Path) -> None:
+        target = Path(root) / relative
+        with tempfile.TemporaryDirectory(prefix=".writing-", dir=root) as folder:
+            write(data, Path(folder))
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(Path(folder) / relative, target)
+
+    return write_whole

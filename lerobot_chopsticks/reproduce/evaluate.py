@@ -78,7 +78,10 @@ def knn_shares(traces: list[np.ndarray], episode_index: np.ndarray, episodes: in
     done) cut at the episode's own end, its frames in LeRobot's episode data less the last
     observation's frame."""
     steps = np.bincount(episode_index, minlength=episodes)[:episodes] - 1
-    return [float(trace[:n].mean()) for trace, n in zip(traces, steps, strict=False)]
+    if len(traces) < episodes:
+        raise ValueError(f"the ensemble traced {len(traces)} episodes of {episodes}")
+    # The last batch's spare environments (beyond ``episodes``) ran too: their traces are dropped.
+    return [float(trace[:n].mean()) for trace, n in zip(traces[:episodes], steps, strict=True)]
 
 
 def run_eval_policy(

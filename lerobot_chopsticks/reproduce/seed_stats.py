@@ -85,7 +85,7 @@ def improvement_probabilities(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 def probability_of_improvement(x: dict[str, np.ndarray], y: dict[str, np.ndarray], seed: int = 0) -> dict:
     """rliable's P(X > Y) over the agents' per-object success rates, and its 95 % interval from
     rliable's ``StratifiedIndependentBootstrap`` scheme (each row's agents resampled within each
-    object, independently), vectorised as :func:`stratified_bootstrap_means` is."""
+    object, independently), vectorised as :func:`bootstrap_means` is."""
     from rliable import metrics
 
     rates_x, rates_y = agent_rates(x), agent_rates(y)

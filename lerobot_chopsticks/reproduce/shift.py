@@ -3,7 +3,11 @@
 States are compared as the 8-D chopsticks pose relative to the object (the object-centric tip
 position, the orientation and the opening), each dimension divided by its spread over the
 demonstrations. The shift of a set of rollout states is the mean distance from each of them to
-its nearest demonstration state: 0 when an agent only visits demonstrated states.
+its nearest demonstration state: 0 when an agent only visits demonstrated states. It is
+estimated from a random sample of :data:`SAMPLE` rollout states (fixed seed): the k-d tree's query
+costs ~0.1 ms a state in 8-D, and a paper-scale row has up to 1.5 x 10^5 of them (100 trials of
+1 500 steps), which made the report stage 7.6 min of the 5-seed run; the sample's standard
+error is well below the differences Fig. 4 shows.
 """
 
 from __future__ import annotations
@@ -13,6 +17,8 @@ import torch
 
 from lerobot_chopsticks.frames import state_to_object_frame
 from lerobot_chopsticks.layout import POSE
+
+SAMPLE = 10_000  # rollout states per shift estimate
 
 
 def relative_pose(states: np.ndarray) -> np.ndarray:
@@ -34,9 +40,13 @@ class ShiftReference:
         self.tree = cKDTree(demo / self.scale)
 
     def shift(self, rollout_states: np.ndarray) -> float:
-        """Mean nearest-demonstration distance of the rollout states, in demo-spread units."""
+        """Mean nearest-demonstration distance of the rollout states (of a :data:`SAMPLE` of them
+        where there are more), in demo-spread units."""
         if len(rollout_states) == 0:
             return float("nan")
+        if len(rollout_states) > SAMPLE:
+            rng = np.random.default_rng(0)
+            rollout_states = rollout_states[rng.choice(len(rollout_states), SAMPLE, replace=False)]
         distances, _ = self.tree.query(relative_pose(rollout_states) / self.scale, workers=-1)
         return float(distances.mean())
 
