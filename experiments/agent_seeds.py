@@ -33,7 +33,6 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
-from bc_study import VALIDATION_START_SEED
 from scipy.stats import mannwhitneyu
 
 from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS
@@ -46,8 +45,7 @@ from lerobot_chopsticks.reproduce.pipeline import (
     train_args,
 )
 from lerobot_chopsticks.reproduce.report import OBJECTS
-
-RUN_SEED = 1000  # the seed of every config in configs/: the run's own agents
+from lerobot_chopsticks.seeds import TRAINING_SEED, VALIDATION_START_SEED
 
 
 def agent_dir(run: Path, agent: str, obj: str, seed: int) -> Path:
@@ -140,7 +138,7 @@ def summarise(run: Path, agents: list[str], seeds: list[int]) -> dict:
         per_object = {}
         for obj in OBJECTS:
             own = run_agent_successes(run, agent, obj)
-            counts = {} if own is None else {RUN_SEED: sum(own)}
+            counts = {} if own is None else {TRAINING_SEED: sum(own)}
             for seed in seeds:
                 path = agent_dir(run, agent, obj, seed) / "eval.json"
                 if path.is_file():

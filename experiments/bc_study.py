@@ -46,9 +46,8 @@ from lerobot_chopsticks.policies.common.bc import (
 from lerobot_chopsticks.policies.common.mlp import build_mlp
 from lerobot_chopsticks.policies.common.settings import BCSettings
 from lerobot_chopsticks.reproduce.report import wilson
-from lerobot_chopsticks.seeds import VALIDATION_START_SEED
+from lerobot_chopsticks.seeds import DAGGER_START_SEED, VALIDATION_START_SEED
 
-DAGGER_START_SEED = 300_000
 DEPTH_TOLERANCE = 0.003  # m: the depth labeller lifts only with the tip this close above the grasp
 # make_labeller's kinds
 LABELLERS = ("shadow", "state", "settle", "ramp", "depth", "geometric", "matched", "styled")

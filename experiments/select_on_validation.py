@@ -27,7 +27,6 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from agent_seeds import (
-    RUN_SEED,
     agent_checkpoint,
     agent_dir,
     read_or_write,
@@ -46,12 +45,13 @@ from lerobot_chopsticks.reproduce.pipeline import (
     pretrained_path,
 )
 from lerobot_chopsticks.reproduce.report import OBJECTS, wilson
+from lerobot_chopsticks.seeds import TRAINING_SEED
 
 AGENT = ENSEMBLE_AGENTS[0]  # bc_objc_noise: the BC of the Ensemble row
 
 
 def checkpoint(run: Path, obj: str, seed: int) -> Path:
-    if seed == RUN_SEED:
+    if seed == TRAINING_SEED:
         return pretrained_path(run, AGENT, obj)
     return agent_checkpoint(run, AGENT, obj, seed)
 
@@ -80,7 +80,7 @@ def test_chosen(run: Path, obj: str, seed: int) -> dict:
     out = run / "seeds" / "selected" / obj
     results = {}
     for row in (AGENT, "ensemble"):
-        if seed == RUN_SEED:  # the run's own agents: Table I's trials
+        if seed == TRAINING_SEED:  # the run's own agents: Table I's trials
             results[row] = json.loads(eval_record(run, row, obj).read_text())["successes"]
             continue
         policy = checkpoint(run, obj, seed)
@@ -123,7 +123,7 @@ def main() -> None:
     p.add_argument("--objects", nargs="+", choices=OBJECTS, default=list(OBJECTS))
     p.add_argument("--workers", type=int, default=2)
     a = p.parse_args()
-    candidates = [RUN_SEED, *a.seeds]
+    candidates = [TRAINING_SEED, *a.seeds]
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(a.workers, mp_context=context) as pool:
         jobs = {(obj, s): pool.submit(validate, a.run, obj, s) for obj in a.objects for s in candidates}

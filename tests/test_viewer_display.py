@@ -21,7 +21,7 @@ from lerobot_chopsticks.layout import ACTION_NAMES
 
 pytestmark = pytest.mark.slow  # end-to-end runs, left out of the fast set (README)
 
-TIMEOUT_S = 60  # bound of every wait on a child process
+TIMEOUT_S = 240  # bound of every wait on a child process (its start took 60 s beside another test)
 VIEWER_TITLE = "MuJoCo"  # MuJoCo's viewer names its window "MuJoCo : <model>"
 
 for tool in ("Xvfb", "xdotool"):

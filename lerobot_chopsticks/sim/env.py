@@ -56,7 +56,44 @@ _INSTABILITY_WARNINGS = [
 
 
 class ChopsticksEnv(gym.Env):
-    """Pick up ``task`` ("cube", "ball20", "ball14") and hold it in the air for 1 s."""
+    """Pick up ``task`` ("cube", "ball20", "ball14") and hold it in the air for 1 s.
+
+    ## Description
+    A 6-DOF arm holds a pair of chopsticks with one actuated hinge (Ke et al., ICRA 2021). The
+    object lies on a plate in front of the robot; the policy commands the chopsticks' target pose
+    at 100 Hz, the env turns it into joint targets with IK by its believed model (``model_error``)
+    and runs MuJoCo's position servos at 500 Hz (5 physics steps per action).
+
+    ## Action space
+    ``Box(8,)`` float32 (``layout.ACTION_NAMES``): the target tip position x, y, z (m, robot base
+    frame, clamped to the workspace box ``layout.WORKSPACE_LOW`` .. ``WORKSPACE_HIGH``), the
+    orientation quaternion qw, qx, qy, qz (normalised by the IK; a zero norm is an error) and the
+    opening (rad, clamped to ``layout.OPENING_RANGE``). A wrong shape or a non-finite value raises.
+
+    ## Observation space
+    ``Dict``: ``agent_pos`` ``Box(11,)`` float64 (``layout.STATE_NAMES``): tip position, quaternion
+    (qw >= 0), opening, object position, the tip pose by the believed model; ``environment_state``
+    ``Box(3,)``: the object position alone (LeRobot's ``observation.environment_state``); with
+    ``obs_type="pixels_state"`` also ``pixels[camera]``, an RGB ``(height, width, 3)`` uint8 image.
+
+    ## Reward and termination
+    Reward 1.0 on the step that completes the task, else 0.0 (sparse). The task is complete when
+    the object has been lifted ``LIFT_HEIGHT`` (3 cm) above its resting height while touching both
+    sticks for ``HOLD_TIME`` (1 s) without a break. ``terminated`` on success or on a physics
+    instability (the state is reset; ``info["physics_error"]``); ``truncated`` after
+    ``episode_length`` steps. ``info``: ``is_success``, ``object_xy``, ``seed``,
+    ``model_error_seed``, ``held_time`` (s), and after a step ``clamped``, ``ik_residual``.
+
+    ## Starting state
+    ``reset(seed=s)`` depends on ``s`` alone: the object on the plate (``placement="grid"``: the
+    5 x 5 evaluation cell of ``s``, ``layout.grid_cell``; ``"random"``: uniform, 2 cm from the
+    edge; ``options={"object_xy": ...}`` overrides it), the arm at the MJCF's ``home`` keyframe with
+    joint jitter of ``HOME_JITTER`` rad.
+
+    ## Version history
+    - ``lerobot_chopsticks/ChopsticksPick-v0`` (LeRobot env type ``chopsticks``): the first and
+      only version.
+    """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
 
