@@ -31,4 +31,8 @@ def test_tiny_soak_runs_both_phases_and_reports_memory(tmp_path):
         assert 0 < phase["rss_start_mb"] <= phase["rss_peak_mb"]
         assert phase["rss_end_mb"] <= phase["rss_peak_mb"]
         assert phase["flat"] == (phase["growth_after_warm_up_mb"] <= found["flat_mb"])
-    assert isinstance(found["warnings"], dict)
+    # Warnings are counted by kind: a long run must not warn, but for Pinocchio's import of hppfcl
+    # (its own deprecation, once, at import).
+    known = {"DeprecationWarning Please update your 'hppfcl' imports to 'coal'"}
+    assert set(found["warnings"]) <= known, found["warnings"]
+    assert all(count == 1 for count in found["warnings"].values()), found["warnings"]
