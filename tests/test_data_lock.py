@@ -110,7 +110,7 @@ def test_two_collect_runs_at_once_one_is_refused(tmp_path):
     second = subprocess.run([*command, "--episodes=1"], env=env, capture_output=True, text=True, timeout=300)
     assert first.poll() is None  # still collecting
     first.send_signal(signal.SIGINT)
-    _, first_err = first.communicate(timeout=60)
+    _, first_err = first.communicate(timeout=300)  # its fork server may still be importing LeRobot
     assert (second.returncode, second.stderr.splitlines()) == (1, [busy_line(root, first.pid)])
     assert first.returncode == 130 and first_err.splitlines()[-1].startswith(f"interrupted: {root}")
     assert not root.exists() and not [p for p in tmp_path.iterdir() if ".staging-" in p.name]
