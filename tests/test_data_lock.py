@@ -108,6 +108,11 @@ def test_two_collect_runs_at_once_one_is_refused(tmp_path):
         assert time.monotonic() < deadline and first.poll() is None
         time.sleep(0.2)
     second = subprocess.run([*command, "--episodes=1"], env=env, capture_output=True, text=True, timeout=300)
+    # Ctrl-C once the first is collecting (its first episode written), not while its worker pool
+    # starts: multiprocessing's Pool can print a traceback for a worker it was starting (DATA.md).
+    while not list(tmp_path.glob(".ds.staging-*/**/*.parquet")):
+        assert time.monotonic() < deadline + 240 and first.poll() is None
+        time.sleep(0.2)
     assert first.poll() is None  # still collecting
     first.send_signal(signal.SIGINT)
     _, first_err = first.communicate(timeout=300)  # its fork server may still be importing LeRobot

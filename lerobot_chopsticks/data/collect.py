@@ -14,11 +14,9 @@ and the opening (rad), while the dataset records the expert's clean action as th
 
 from __future__ import annotations
 
-import contextlib
 import os
 import signal
 import sys
-import threading
 from collections import Counter, deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -184,9 +182,7 @@ def simulate(
     # LeRobot and torch) once; the sim itself is imported per worker, after MUJOCO_GL is set.
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload([__name__])
-    with _started_pool(
-        context, workers, initializer=_init_worker, initargs=(gym_kwargs, video, dart)
-    ) as pool:
+    with context.Pool(workers, initializer=_init_worker, initargs=(gym_kwargs, video, dart)) as pool:
         pending: deque = deque()
         seed_iter = iter(seeds)
         while True:
@@ -195,26 +191,6 @@ def simulate(
             if not pending:
                 return
             yield pending.popleft().get()
-
-
-@contextlib.contextmanager
-def _started_pool(context, workers: int, **kwargs) -> Iterator:
-    """``context.Pool(workers, **kwargs)``, terminated on leaving. A Ctrl-C while it starts its
-    workers (seconds: the fork server imports LeRobot first) is held back until the pool is up:
-    raised in ``Pool.__init__`` it would leave a worker half started (the pool cleans up after an
-    ``Exception`` only), which prints a traceback once the semaphores it was handed are gone."""
-    caught = []
-    hold = threading.current_thread() is threading.main_thread()  # where handlers can be set
-    previous = signal.signal(signal.SIGINT, lambda *_: caught.append(True)) if hold else None
-    try:
-        pool = context.Pool(workers, **kwargs)
-    finally:
-        if hold:
-            signal.signal(signal.SIGINT, previous)
-    with pool:
-        if caught:
-            raise KeyboardInterrupt
-        yield pool
 
 
 def successful_trajectories(
