@@ -62,20 +62,13 @@ def main() -> None:
     demos = trajectories(rng, args.demo_episodes, args.demo_steps, 0.0)
     rollouts = trajectories(rng, args.rollout_states // 1500, 1500, 0.01)
     result["reference_build_s"], reference = timed(ShiftReference, demos)
-    result["shift_every_state_s"] = timed(lambda: reference.tree.query(_poses(reference, rollouts)))[0]
+    result["shift_every_state_s"] = timed(reference.shift, rollouts, None)[0]
     result["shift_sample_s"] = timed(reference.shift, rollouts)[0]
     result["rollout_states"], result["sample"] = len(rollouts), SAMPLE
     for key, value in result.items():
         print(f"{key:24s} {value:.2f}" if isinstance(value, float) else f"{key:24s} {value}")
     if args.out:
         args.out.write_text(json.dumps(result, indent=2))
-
-
-def _poses(reference, states: np.ndarray) -> np.ndarray:
-    """The states as the reference's tree holds them (object-centric pose over the demos' spread)."""
-    from lerobot_chopsticks.reproduce.shift import relative_pose
-
-    return relative_pose(states) / reference.scale
 
 
 if __name__ == "__main__":

@@ -37,7 +37,7 @@ def test_many_rollout_states_are_sampled_and_the_estimate_holds():
     demos = rng.normal(size=(2000, 11))
     rollouts = rng.normal(size=(4 * SAMPLE, 11)) * 1.5
     reference = ShiftReference(demos)
-    every_state = reference.tree.query(relative_pose(rollouts) / reference.scale)[0].mean()
+    every_state = reference.shift(rollouts, sample=None)
     estimate = reference.shift(rollouts)
     assert estimate != every_state and estimate == pytest.approx(every_state, rel=0.01)
     assert reference.shift(rollouts) == estimate  # a fixed sample: the report is reproducible

@@ -6,7 +6,7 @@ demonstrations. The shift of a set of rollout states is the mean distance from e
 its nearest demonstration state: 0 when an agent only visits demonstrated states. It is
 estimated from a random sample of :data:`SAMPLE` rollout states (fixed seed): the k-d tree's query
 costs ~0.1 ms a state in 8-D, and a paper-scale row has up to 1.5 x 10^5 of them (100 trials of
-1 500 steps), which made the report stage 7.6 min of the 5-seed run; the sample's standard
+1 500 steps), most of the report stage's 7.6 min in the 5-seed run; the sample's standard
 error is well below the differences Fig. 4 shows.
 """
 
@@ -39,14 +39,14 @@ class ShiftReference:
         self.scale[self.scale == 0] = 1.0
         self.tree = cKDTree(demo / self.scale)
 
-    def shift(self, rollout_states: np.ndarray) -> float:
-        """Mean nearest-demonstration distance of the rollout states (of a :data:`SAMPLE` of them
-        where there are more), in demo-spread units."""
+    def shift(self, rollout_states: np.ndarray, sample: int | None = SAMPLE) -> float:
+        """Mean nearest-demonstration distance of the rollout states (of ``sample`` of them where
+        there are more; None: of every one), in demo-spread units."""
         if len(rollout_states) == 0:
             return float("nan")
-        if len(rollout_states) > SAMPLE:
+        if sample is not None and len(rollout_states) > sample:
             rng = np.random.default_rng(0)
-            rollout_states = rollout_states[rng.choice(len(rollout_states), SAMPLE, replace=False)]
+            rollout_states = rollout_states[rng.choice(len(rollout_states), sample, replace=False)]
         distances, _ = self.tree.query(relative_pose(rollout_states) / self.scale, workers=-1)
         return float(distances.mean())
 
