@@ -38,13 +38,12 @@ from scipy.stats import mannwhitneyu
 from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS
 from lerobot_chopsticks.reproduce.pipeline import (
     CONFIGS_DIR,
-    ENSEMBLE_AGENTS,
-    ENSEMBLES,
     SCALES,
     eval_record,
     train_args,
 )
 from lerobot_chopsticks.reproduce.report import OBJECTS
+from lerobot_chopsticks.reproduce.rows import ROWS
 from lerobot_chopsticks.seeds import TRAINING_SEED, VALIDATION_START_SEED
 
 
@@ -95,12 +94,12 @@ def train_and_evaluate(run: Path, agent: str, obj: str, seed: int) -> dict:
     out = agent_dir(run, agent, obj, seed)
     scale = SCALES[json.loads((run / "scale.json").read_text())["scale"]]
     checkpoint = agent_checkpoint(run, agent, obj, seed)
-    if agent in ENSEMBLES:
-        bc_agent, bc_from_agent = ENSEMBLES[agent]
+    if ROWS[agent].parts:
+        (bc_agent, knn_agent), bc_from_agent = ROWS[agent].parts, ROWS[agent].own_bc_settings
         bc = agent_checkpoint(run, bc_agent, obj, seed)
         if not bc.is_dir():
             train_and_evaluate(run, bc_agent, obj, seed)
-        knn = pretrained_path(run, ENSEMBLE_AGENTS[1], obj)
+        knn = pretrained_path(run, knn_agent, obj)
         save_ensemble(CONFIGS_DIR / "ensemble.json", bc, knn, checkpoint, out / "train.log", bc_from_agent)
         command = f"save_ensemble(configs/ensemble.json, {bc}, {knn}, bc_from_agent={bc_from_agent})"
     else:
@@ -190,7 +189,7 @@ def main() -> None:
         if not (agent_dir(a.run, agent, obj, seed) / "eval.json").is_file()
     ]
     # The ensembles after the BCs they are assembled over, so that no BC is trained twice at once.
-    phases = [[j for j in jobs if j[0] not in ENSEMBLES], [j for j in jobs if j[0] in ENSEMBLES]]
+    phases = [[j for j in jobs if not ROWS[j[0]].parts], [j for j in jobs if ROWS[j[0]].parts]]
     context = multiprocessing.get_context("spawn")
     done = 0
     with ProcessPoolExecutor(a.workers, mp_context=context) as pool:

@@ -18,7 +18,8 @@ from scipy.stats import fisher_exact
 
 from lerobot_chopsticks.layout import GRID, grid_cell
 from lerobot_chopsticks.reproduce.pipeline import eval_record
-from lerobot_chopsticks.reproduce.report import OBJECTS, ROWS
+from lerobot_chopsticks.reproduce.report import OBJECTS
+from lerobot_chopsticks.reproduce.rows import TABLE_I
 
 
 def load(run: Path, row: str, obj: str) -> dict:
@@ -37,7 +38,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("run", type=Path)
     p.add_argument("--before", type=Path, default=None, help="an earlier run to compare with")
-    p.add_argument("--rows", nargs="+", default=[key for key, _ in ROWS if key != "replay"])
+    p.add_argument("--rows", nargs="+", default=[row.key for row in TABLE_I if row.key != "replay"])
     args = p.parse_args()
     for row in args.rows:
         for obj in OBJECTS:

@@ -20,8 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_chopsticks.reproduce.evaluate import EVAL_START_SEED, GRID_TRIALS
-from lerobot_chopsticks.reproduce.pipeline import ENSEMBLES, SCALES, eval_record, pretrained_path
+from lerobot_chopsticks.reproduce.pipeline import SCALES, eval_record, pretrained_path
 from lerobot_chopsticks.reproduce.report import OBJECTS
+from lerobot_chopsticks.reproduce.rows import ROWS
 
 OUTCOMES = ("both succeed", "the ensemble rescues its BC", "the ensemble loses its BC's success", "both fail")
 
@@ -58,12 +59,14 @@ def grid_shares(run: Path, row: str, obj: str, trials: int, episode_length: int)
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", type=Path, required=True, help="a finished `lerobot-chopsticks reproduce` output")
-    p.add_argument("--rows", nargs="+", default=["ensemble"], choices=sorted(ENSEMBLES))
+    p.add_argument(
+        "--rows", nargs="+", default=["ensemble"], choices=sorted(k for k, row in ROWS.items() if row.parts)
+    )
     a = p.parse_args()
     scale = SCALES[json.loads((a.run / "scale.json").read_text())["scale"]]
     summary: dict = {}
     for row in a.rows:
-        bc_row = ENSEMBLES[row][0]
+        bc_row = ROWS[row].parts[0]
         summary[row] = {}
         for obj in OBJECTS:
             run_eval = json.loads(eval_record(a.run, row, obj).read_text())["successes"]

@@ -39,15 +39,15 @@ from scipy.stats import fisher_exact
 from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS
 from lerobot_chopsticks.reproduce.pipeline import (
     CONFIGS_DIR,
-    ENSEMBLE_AGENTS,
     SCALES,
     eval_record,
     pretrained_path,
 )
 from lerobot_chopsticks.reproduce.report import OBJECTS, wilson
+from lerobot_chopsticks.reproduce.rows import ENSEMBLE_KNN, ROWS
 from lerobot_chopsticks.seeds import TRAINING_SEED
 
-AGENT = ENSEMBLE_AGENTS[0]  # bc_objc_noise: the BC of the Ensemble row
+AGENT = ROWS["ensemble"].parts[0]  # bc_objc_noise: the BC of the Ensemble row
 
 
 def checkpoint(run: Path, obj: str, seed: int) -> Path:
@@ -87,7 +87,7 @@ def test_chosen(run: Path, obj: str, seed: int) -> dict:
         if row == "ensemble":
             policy = out / "ensemble"
             if not policy.is_dir():
-                knn = pretrained_path(run, ENSEMBLE_AGENTS[1], obj)
+                knn = pretrained_path(run, ENSEMBLE_KNN, obj)
                 save_ensemble(
                     CONFIGS_DIR / "ensemble.json",
                     checkpoint(run, obj, seed),

@@ -32,8 +32,9 @@ from agent_seeds import agent_checkpoint, agent_dir, read_or_write, train_and_ev
 from handover_on_grid import shares_by_outcome
 from scipy.stats import binomtest, mannwhitneyu
 
-from lerobot_chopsticks.reproduce.pipeline import ENSEMBLES, SCALES
+from lerobot_chopsticks.reproduce.pipeline import SCALES
 from lerobot_chopsticks.reproduce.report import OBJECTS, wilson
+from lerobot_chopsticks.reproduce.rows import ROWS
 
 
 def validate(run: Path, agent: str, obj: str, seed: int, episodes: int) -> dict:
@@ -81,7 +82,7 @@ def summarise(records: dict, agents: list[str], objects: list[str], seeds: list[
                 "percent": round(100 * k / trials, 1),
                 "wilson_95": [round(low, 1), round(high, 1)],
             }
-            bc = ENSEMBLES.get(agent, (None,))[0]
+            bc = ROWS[agent].parts[0] if ROWS[agent].parts else None
             if bc in agents:
                 rows[agent]["knn_share_against_its_bc"] = shares_by_outcome(
                     pooled(agent, "knn_share"), pooled(agent, "successes"), pooled(bc, "successes")

@@ -10,8 +10,9 @@ from pathlib import Path
 import pytest
 
 from lerobot_chopsticks.cli import main
-from lerobot_chopsticks.reproduce.pipeline import SCALES, SINGLE_AGENT_ROWS
-from lerobot_chopsticks.reproduce.report import OBJECTS, ROWS
+from lerobot_chopsticks.reproduce.pipeline import SCALES
+from lerobot_chopsticks.reproduce.report import OBJECTS
+from lerobot_chopsticks.reproduce.rows import ROWS, TABLE_I
 from lerobot_chopsticks.seeds import training_seeds
 
 SEEDS = training_seeds(SCALES["tiny"].seeds)  # 1000, 1001
@@ -50,25 +51,25 @@ def tiny_run(tmp_path_factory):
 @pytest.mark.slow
 def test_tiny_run_writes_table_1_with_every_row_and_object(tiny_run):
     rows = json.loads((tiny_run / "table_1.json").read_text())["table_1"]
-    assert [r["agent"] for r in rows] == [key for key, _ in ROWS]
+    assert [r["agent"] for r in rows] == [row.key for row in TABLE_I]
     for row in rows:
         assert set(row["mean"]) == {*OBJECTS, "all"}
         assert all(0.0 <= v <= 100.0 for v in row["mean"].values())
-        agents = 1 if row["agent"] in SINGLE_AGENT_ROWS else len(SEEDS)
+        agents = 1 if ROWS[row["agent"]].single_agent else len(SEEDS)
         assert len(row["per_agent"]["cube"]) == agents and row["trials_per_agent"]["cube"] == 2
     markdown = (tiny_run / "table_1.md").read_text()
-    assert all(f"| {label} |" in markdown for _, label in ROWS) and "noise helps BC" in markdown
+    assert all(f"| {row.label} |" in markdown for row in TABLE_I) and "noise helps BC" in markdown
     for figure in ("heatmaps.png", "covariate_shift.png"):
         assert (tiny_run / figure).stat().st_size > 10_000
     shift = json.loads((tiny_run / "covariate_shift.json").read_text())
-    assert set(shift) == {key for key, _ in ROWS} and all(set(v) == set(OBJECTS) for v in shift.values())
+    assert set(shift) == {row.key for row in TABLE_I} and all(set(v) == set(OBJECTS) for v in shift.values())
 
 
 @pytest.mark.slow
 def test_a_resumed_run_skips_finished_stages(tiny_run):
     found = sorted(p.name for p in (tiny_run / "stages").glob("*.json"))
-    single = [row for row, _ in ROWS if row in SINGLE_AGENT_ROWS]
-    seeded = [row for row, _ in ROWS if row not in SINGLE_AGENT_ROWS]
+    single = [row.key for row in TABLE_I if row.single_agent]
+    seeded = [row.key for row in TABLE_I if not row.single_agent]
     expected = [f"collect__{o}.json" for o in OBJECTS] + ["report.json"]
     expected += records("train", [a for a in seeded if a not in ("expert", "replay")])
     expected += records("train", ["knn_robotc", "knn_objc"], SEEDS[:1])  # nothing random: one agent
@@ -138,7 +139,7 @@ def test_lerobot_policies_added_to_a_finished_run_are_trained_evaluated_and_repo
     assert "| ACT |" in (tiny_run / "table_1.md").read_text()
     assert set(json.loads((tiny_run / "covariate_shift.json").read_text())) >= {"act", "diffusion"}
     # Two more rows of maps, 2 inches each at 110 dpi.
-    assert plt.imread(tiny_run / "heatmaps.png").shape[0] == 110 * 2 * (len(ROWS) + 2)
+    assert plt.imread(tiny_run / "heatmaps.png").shape[0] == 110 * 2 * (len(TABLE_I) + 2)
     # Left out again, the report is of Table I's rows alone.
     assert run_tiny(tiny_run) == 0
     assert json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"] == []
@@ -291,7 +292,7 @@ def test_the_jobs_on_ray_give_the_local_pools_agents_and_evaluations(tiny_run, t
 
     out = tmp_path / "ray"
     assert run_tiny(out, "--jobs=ray", "--seeds=1") == 0
-    for row, _ in ROWS:
+    for row in (r.key for r in TABLE_I):
         for obj in OBJECTS:
             ours, theirs = (json.loads(eval_record(run, row, obj).read_text()) for run in (out, tiny_run))
             assert ours == theirs, (row, obj)

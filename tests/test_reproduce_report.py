@@ -7,14 +7,13 @@ import pytest
 
 from lerobot_chopsticks.reproduce.report import (
     OBJECTS,
-    PAPER_TABLE_I,
-    ROWS,
     claim_tests,
     success_grid,
     table_markdown,
     table_rows,
     write_table,
 )
+from lerobot_chopsticks.reproduce.rows import ROWS, TABLE_I
 
 
 def agents_with(rates: dict[str, list[float]], trials: int, default: float = 0.0) -> dict:
@@ -28,21 +27,19 @@ def agents_with(rates: dict[str, list[float]], trials: int, default: float = 0.0
             ]
             for obj in OBJECTS
         }
-        for key, _ in ROWS
+        for key in (row.key for row in TABLE_I)
     }
 
 
 def test_table_has_every_row_with_the_papers_numbers_beside():
     rows = table_rows(agents_with({"bc_objc": [0.75, 0.25]}, 4))
-    assert [r["agent"] for r in rows] == [key for key, _ in ROWS]
+    assert [r["agent"] for r in rows] == [row.key for row in TABLE_I]
     assert rows[3]["mean"] == {"cube": 50.0, "ball20": 50.0, "ball14": 50.0, "all": 50.0}
     assert rows[3]["per_agent"]["all"] == [75.0, 25.0] and rows[3]["training_seeds"] == [1000, 1001]
     assert rows[3]["trials_per_agent"]["all"] == 12
-    assert (
-        rows[7]["paper"] == PAPER_TABLE_I["ensemble"] == {"cube": 96, "ball20": 84, "ball14": 60, "all": 80.0}
-    )
+    assert rows[7]["paper"] == ROWS["ensemble"].paper == {"cube": 96, "ball20": 84, "ball14": 60, "all": 80.0}
     markdown = table_markdown(rows)
-    assert len(markdown.strip().splitlines()) == 2 + len(ROWS)
+    assert len(markdown.strip().splitlines()) == 2 + len(TABLE_I)
     assert (
         "| Ensemble | 0.0 [0, 0] / 96 | 0.0 [0, 0] / 84 | 0.0 [0, 0] / 60 | 0.0 [0, 0] / 80 | 0.0 | 1 x 4 |"
         in markdown
@@ -122,7 +119,7 @@ def test_rows_beside_table_1_get_a_table_of_their_own_with_their_labels_and_no_p
     assert header in beside
     assert "| ACT | 40.0 [" in beside and "| 40.0 | 2 x 25 | 1 200 / 900 / 1 000 |" in beside
     saved = json.loads((tmp_path / "table_1.json").read_text())
-    assert [r["agent"] for r in saved["table_1"]] == [key for key, _ in ROWS]
+    assert [r["agent"] for r in saved["table_1"]] == [row.key for row in TABLE_I]
     assert [r["agent"] for r in saved["beside_table_1"]] == ["act"]
     assert (
         saved["beside_table_1"][0]["paper"] is None and saved["beside_table_1"][0]["labels"] == labels["act"]

@@ -48,24 +48,14 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_chopsticks.reproduce.jobs import ExecutorError, Job, Stages, executor, output_to, run_jobs
-from lerobot_chopsticks.reproduce.report import AGENTS, EXTRA_AGENTS, EXTRA_ROWS, OBJECTS, ROWS
+from lerobot_chopsticks.reproduce.report import OBJECTS
+from lerobot_chopsticks.reproduce.rows import EXTRA_AGENTS, ROWS, rows_of_run
 from lerobot_chopsticks.seeds import TRAINING_SEED, training_seeds
 
 # The agents' lerobot-train configs, package data (in a checkout also at the root: configs/ links here).
 CONFIGS_DIR = Path(str(resources.files("lerobot_chopsticks") / "configs"))
-# The agents the ensemble combines (paper Sec. II-C): BC+ObjC+Noise near the data, else k-NN+ObjC.
-ENSEMBLE_AGENTS = ("bc_objc_noise", "knn_objc")
-# The BC of each ensemble beside Table I; its k-NN is knn_objc, as in the paper's.
-EXTRA_ENSEMBLES = {"ensemble_dart": "bc_objc_dart", "ensemble_dagger": "bc_objc_dagger"}
-# Every ensemble row: name -> (its BC, whether it takes the BC's own settings rather than those of
-# configs/ensemble.json, which are BC+ObjC+Noise's).
-ENSEMBLES = {"ensemble": (ENSEMBLE_AGENTS[0], False)} | {e: (bc, True) for e, bc in EXTRA_ENSEMBLES.items()}
-# LeRobot's policies: they train for Scale.chunk_steps.
-LEROBOT_POLICIES = ("act", "diffusion")
 # DART's noise in the executed actions: std of the tip position (m) and of the opening (rad).
 DART_NOISE = (0.002, 0.01)
-# The rows that are one agent whatever the seeds: nothing random in what they are.
-SINGLE_AGENT_ROWS = ("expert", "replay", "knn_robotc", "knn_objc")
 # The trainers of ``--trainer``: the frames in memory (lerobot-chopsticks train) or lerobot-train itself.
 TRAINERS = ("memory", "lerobot")
 
@@ -79,7 +69,7 @@ class Scale:
     chunk_steps: int | None  # lerobot-train steps of ACT / Diffusion (None: their configs' own)
     episode_length: int  # evaluation time limit, steps at 100 Hz
     trials: int  # grid trials per trained agent and object (25 visit every cell once)
-    single_trials: int  # grid trials of a row of one agent (SINGLE_AGENT_ROWS) per object
+    single_trials: int  # grid trials of a row of one agent (Row.single_agent) per object
     seeds: int  # training seeds per learned row (its agents)
     noise_gym: str  # size preset of the noise_gym experiment (lerobot_chopsticks.noise_gym.PRESETS)
     dagger_rounds: int  # DAgger rounds after round 0 (--extra_agents=[dagger])
@@ -188,9 +178,14 @@ def eval_record(out: Path, row: str, obj: str, seed: int = TRAINING_SEED) -> Pat
     return out / "eval" / row / obj / f"seed_{seed}.json"
 
 
+def single_agent(agent: str) -> bool:
+    """Whether ``agent`` (a row, or a DAgger round's) is one agent whatever the training seeds."""
+    return agent in ROWS and ROWS[agent].single_agent
+
+
 def row_seeds(row: str, seeds: list[int]) -> list[int]:
     """The training seeds of ``row``'s agents: all of ``seeds``, or the first for a row of one agent."""
-    return seeds[:1] if row in SINGLE_AGENT_ROWS else seeds
+    return seeds[:1] if single_agent(row) else seeds
 
 
 def dataset_frames(root: Path) -> int:
@@ -220,20 +215,20 @@ def dagger_agent(round_index: int, rounds: int) -> str:
 def training_source(
     out: Path, agent: str, obj: str, scale: Scale, seed: int = TRAINING_SEED
 ) -> tuple[str, Path]:
-    """The config (``configs/<name>.json``) and the dataset ``agent`` of ``seed`` trains on: the
-    demonstrations, but for DART's BC (the DART demonstrations) and the DAgger rounds (their
-    aggregates, one chain per seed)."""
-    if agent == "bc_objc_dart":
-        return "bc_objc", dart_dir(out, obj)
+    """The config (``configs/<name>.json``) and the dataset ``agent`` of ``seed`` trains on: its
+    row's (:class:`.rows.Row`); a DAgger round's agent trains as the DAgger row, on its round's
+    aggregate of the chain of ``seed``."""
     rounds = {dagger_agent(r, scale.dagger_rounds): r for r in range(1, scale.dagger_rounds + 1)}
     if agent in rounds:
-        return "bc_objc", dagger_dir(out, obj, rounds[agent], seed)
-    return agent, dataset_dir(out, obj)
+        return ROWS["bc_objc_dagger"].config, dagger_dir(out, obj, rounds[agent], seed)
+    row = ROWS[agent]
+    return row.config, dart_dir(out, obj) if row.data == "dart" else dataset_dir(out, obj)
 
 
 def expert_labels(out: Path, row: str, obj: str, scale: Scale, seed: int = TRAINING_SEED) -> int:
     """Frames (expert labels) the BC or policy of ``row`` of ``seed`` trained on."""
-    return dataset_frames(training_source(out, EXTRA_ENSEMBLES.get(row, row), obj, scale, seed)[1])
+    trained = ROWS[row].parts[0] if ROWS[row].parts else row
+    return dataset_frames(training_source(out, trained, obj, scale, seed)[1])
 
 
 # --------------------------------------------------------------------------------------- stages
@@ -297,7 +292,7 @@ def train_args(
         f"local/chopsticks_{obj}",
         policy_dir(out, agent, obj, seed),
         f"{agent}_{obj}_seed{seed}",
-        scale.chunk_steps if agent in LEROBOT_POLICIES else scale.bc_steps,
+        scale.chunk_steps if agent in ROWS and ROWS[agent].chunking else scale.bc_steps,
         seed,
     )
 
@@ -337,23 +332,17 @@ def run_training(args: list[str], log: Path, checkpoint: Path, trainer: str = "m
     return {"command": f"{command} " + " ".join(args)}
 
 
-def assemble_ensemble(
-    out: Path,
-    obj: str,
-    configs: Path,
-    agents: tuple[str, str] = ENSEMBLE_AGENTS,
-    name: str = "ensemble",
-    bc_from_agent: bool = False,
-    seed: int = TRAINING_SEED,
-) -> dict:
-    """The Ensemble row ``name``'s agent of ``seed`` on ``obj``: the BC of ``agents`` of that seed
-    and its k-NN (one agent: its first seed's) (:func:`save_ensemble`). The paper's ensemble
-    combines bc_objc_noise and knn_objc, which ensemble.json describes; the ensembles beside Table I
-    take their BC's own settings (``bc_from_agent``: BC+ObjC's, without noise)."""
-    bc_path, knn_path = pretrained_path(out, agents[0], obj, seed), pretrained_path(out, agents[1], obj)
+def assemble_ensemble(out: Path, obj: str, configs: Path, name: str, seed: int = TRAINING_SEED) -> dict:
+    """The ensemble row ``name``'s agent of ``seed`` on ``obj``: its BC row's agent of that seed and
+    its k-NN (one agent: its first seed's) (:func:`save_ensemble`). The paper's ensemble combines
+    bc_objc_noise and knn_objc, which ensemble.json describes; the ensembles beside Table I take
+    their BC's own settings (``Row.own_bc_settings``: BC+ObjC's, without noise)."""
+    row = ROWS[name]
+    bc, knn = row.parts
+    bc_path, knn_path = pretrained_path(out, bc, obj, seed), pretrained_path(out, knn, obj)
     log = out / "logs" / f"train_{name}_{obj}_seed{seed}.log"
     target = pretrained_path(out, name, obj, seed)
-    return save_ensemble(configs / "ensemble.json", bc_path, knn_path, target, log, bc_from_agent)
+    return save_ensemble(configs / "ensemble.json", bc_path, knn_path, target, log, row.own_bc_settings)
 
 
 def save_ensemble(
@@ -390,7 +379,7 @@ def evaluate(out: Path, row: str, obj: str, scale: Scale, seed: int = TRAINING_S
     the visited states (``eval/<row>/<obj>_states.npy``, Fig. 4's, which does not grow with seeds)."""
     from lerobot_chopsticks.reproduce.evaluate import evaluate_policy, replay_demonstrations
 
-    trials = scale.single_trials if row in SINGLE_AGENT_ROWS else scale.trials
+    trials = scale.single_trials if single_agent(row) else scale.trials
     with output_to(out / "logs" / f"eval_{row}_{obj}_seed{seed}.log"):
         if row == "replay":
             result = replay_demonstrations(obj, dataset_dir(out, obj), trials, scale.episode_length)
@@ -445,7 +434,7 @@ def report(out: Path, rows: list[str], scale: Scale, seeds: list[int]) -> str:
     from lerobot_chopsticks.reproduce.report import plot_heatmaps, plot_shift, shift_table, write_table
 
     records = load_records(out, rows, seeds)
-    beside = [row for row in rows if row in dict(EXTRA_ROWS)]
+    beside = [row for row in rows if ROWS[row].extra is not None]
     labels = {
         row: {obj: round(np.mean([expert_labels(out, row, obj, scale, s) for s in seeds])) for obj in OBJECTS}
         for row in beside
@@ -522,13 +511,12 @@ def run(cfg: ReproduceConfig) -> int:
     noise_jobs = (
         [] if cfg.skip_noise_gym else [Job("noise_gym", noise_gym, (out, scale), (out / "noise_gym",))]
     )
-    extra_rows = {row for agent in extra for row in EXTRA_AGENTS[agent]}
+    run_rows = rows_of_run(extra)
     seeds = training_seeds(cfg.seeds or scale.seeds)
-    knn = ENSEMBLE_AGENTS[1]
     # Trained on data the collection wrote (BC+ObjC first: it starts the DAgger chains); then the
     # DAgger rounds and the ensembles. An interrupted training restarts from scratch.
-    trained = ["bc_objc", *(a for a in AGENTS if a not in ("ensemble", "bc_objc"))]
-    trained += [a for a in (*LEROBOT_POLICIES, "bc_objc_dart") if a in extra_rows]
+    trained = [r.key for r in run_rows if r.config and r.data != "dagger"]
+    trained.sort(key=lambda agent: agent != "bc_objc")
     train_jobs = [
         Job(
             f"train:{a}:{o}:{s}",
@@ -562,23 +550,20 @@ def run(cfg: ReproduceConfig) -> int:
                         (f"dagger:{o}:{r}:{s}",),
                     ),
                 ]
-    ensembles = {e: parts for e, parts in ENSEMBLES.items() if e == "ensemble" or e in extra_rows}
     ensemble_jobs = [
         Job(
-            f"train:{name}:{o}:{s}",
+            f"train:{r.key}:{o}:{s}",
             assemble_ensemble,
-            (out, o, cfg.configs, (bc, knn), name, bc_from_agent, s),
-            (policy_dir(out, name, o, s),),
-            (f"train:{bc}:{o}:{s}", f"train:{knn}:{o}:{seeds[0]}"),
+            (out, o, cfg.configs, r.key, s),
+            (policy_dir(out, r.key, o, s),),
+            (f"train:{r.parts[0]}:{o}:{s}", f"train:{r.parts[1]}:{o}:{seeds[0]}"),
         )
         for s in seeds
-        for name, (bc, bc_from_agent) in ensembles.items()
+        for r in run_rows
+        if r.parts
         for o in OBJECTS
     ]
-    rows = [
-        *(row for row, _ in ROWS),
-        *(row for row, _ in EXTRA_ROWS if row in extra_rows),
-    ]
+    rows = [r.key for r in run_rows]
     eval_jobs = [
         Job(
             f"eval:{row}:{o}:{s}",

@@ -15,52 +15,11 @@ import numpy as np
 
 from lerobot_chopsticks import objects
 from lerobot_chopsticks.layout import GRID, grid_cell
+from lerobot_chopsticks.reproduce.rows import BESIDE, ROWS, TABLE_I, Row
 from lerobot_chopsticks.reproduce.seed_stats import outcomes, probability_of_improvement, summarise
 from lerobot_chopsticks.reproduce.shift import ShiftReference, pca_basis, relative_pose
 
 OBJECTS: tuple[str, ...] = tuple(objects.OBJECTS)  # cube, ball20, ball14: the columns of Table I
-# Rows of Table I: key, label. The trained agents' keys are the names of their configs/ files.
-ROWS: tuple[tuple[str, str], ...] = (
-    ("expert", "Expert"),
-    ("replay", "Replay"),
-    ("bc_robotc", "BC+RobotC"),
-    ("bc_objc", "BC+ObjC"),
-    ("bc_objc_noise", "BC+ObjC+Noise"),
-    ("knn_robotc", "k-NN+RobotC"),
-    ("knn_objc", "k-NN+ObjC"),
-    ("ensemble", "Ensemble"),
-)
-AGENTS = tuple(key for key, _ in ROWS if key not in ("expert", "replay"))
-# Rows beside Table I, not in it (not the paper's), trained and evaluated as its agents when asked
-# for (``reproduce --extra_agents``): LeRobot's own policies, and BC+ObjC with the remedies the
-# paper could not run on hardware (DART's noisy demonstrations, DAgger's expert labels on the
-# agent's own states), each also as the BC of an ensemble with k-NN+ObjC.
-EXTRA_ROWS: tuple[tuple[str, str], ...] = (
-    ("act", "ACT"),
-    ("diffusion", "Diffusion Policy"),
-    ("bc_objc_dart", "BC+ObjC+DART"),
-    ("ensemble_dart", "Ensemble, DART's BC"),
-    ("bc_objc_dagger", "BC+ObjC+DAgger"),
-    ("ensemble_dagger", "Ensemble, DAgger's BC"),
-)
-# ``--extra_agents`` values and the rows each adds.
-EXTRA_AGENTS: dict[str, tuple[str, ...]] = {
-    "act": ("act",),
-    "diffusion": ("diffusion",),
-    "dart": ("bc_objc_dart", "ensemble_dart"),
-    "dagger": ("bc_objc_dagger", "ensemble_dagger"),
-}
-# Table I of Ke et al. (ICRA 2021): success (%) over 25 trials on the real robot.
-PAPER_TABLE_I: dict[str, dict[str, float]] = {
-    "expert": {"cube": 100, "ball20": 80, "ball14": 68, "all": 82.7},
-    "replay": {"cube": 100, "ball20": 80, "ball14": 80, "all": 86.7},
-    "bc_robotc": {"cube": 84, "ball20": 16, "ball14": 12, "all": 37.3},
-    "bc_objc": {"cube": 92, "ball20": 16, "ball14": 24, "all": 44.0},
-    "bc_objc_noise": {"cube": 92, "ball20": 76, "ball14": 48, "all": 72.0},
-    "knn_robotc": {"cube": 64, "ball20": 28, "ball14": 8, "all": 33.3},
-    "knn_objc": {"cube": 84, "ball20": 64, "ball14": 12, "all": 53.3},
-    "ensemble": {"cube": 96, "ball20": 84, "ball14": 60, "all": 80.0},
-}
 # The paper's claims as (better, worse, claim), each tested on the trials pooled over objects.
 CLAIMS: tuple[tuple[str, str, str], ...] = (
     ("bc_objc", "bc_robotc", "the object frame helps BC"),
@@ -93,28 +52,29 @@ def matrices(records: dict[str, dict[str, list[dict]]], key: str) -> dict[str, n
 
 def table_rows(
     records: dict[str, dict[str, list[dict]]],
-    rows_of=ROWS,
+    rows_of: tuple[Row, ...] = TABLE_I,
     labels: dict[str, dict[str, int]] | None = None,
 ) -> list[dict]:
-    """One row per row key of ``rows_of``: our success per object and pooled over the agents
+    """One row per row of ``rows_of``: our success per object and pooled over the agents
     (training seeds) and their trials (:func:`.seed_stats.summarise`: mean, 95 % interval, IQM,
     each agent's rate), the paper's beside (None for a row the paper does not have) and, given ``labels``, the
     expert labels (frames) each row's agents trained on per object (mean over the agents)."""
     rows = []
-    for key, label in rows_of:
+    for row_of in rows_of:
+        key = row_of.key
         per_object = matrices(records, key)
         stats = {obj: summarise([m]) for obj, m in per_object.items()}
         stats["all"] = summarise(list(per_object.values()))
         row = {
             "agent": key,
-            "label": label,
+            "label": row_of.label,
             "training_seeds": [r.get("training_seed") for r in records[key][OBJECTS[0]]],
             **{
                 field: {c: s[field] for c, s in stats.items()}
                 for field in ("mean", "ci95", "iqm", "per_agent")
             },
             "trials_per_agent": {c: s["trials_per_agent"] for c, s in stats.items()},
-            "paper": PAPER_TABLE_I.get(key),
+            "paper": row_of.paper,
         }
         if labels is not None:
             row["labels"] = labels[key]
@@ -179,7 +139,6 @@ def table_markdown(rows: list[dict]) -> str:
 
 
 def claims_markdown(tests: list[dict]) -> str:
-    labels = dict(ROWS)
     lines = [
         "| the paper's claim | agents a side | ours, every trial pooled | P(better > worse) [95 %], agent as unit "
         "| holds | one-sided Fisher p, trials |",
@@ -187,7 +146,7 @@ def claims_markdown(tests: list[dict]) -> str:
     ]
     for t in tests:
         (k1, n1), (k2, n2) = t["successes"][t["better"]], t["successes"][t["worse"]]
-        rates = f"{labels[t['better']]} {k1}/{n1} vs {labels[t['worse']]} {k2}/{n2}"
+        rates = f"{ROWS[t['better']].label} {k1}/{n1} vs {ROWS[t['worse']].label} {k2}/{n2}"
         poi = t["probability_of_improvement"]
         agents = f"{t['agents'][t['better']]} vs {t['agents'][t['worse']]}"
         interval = "{:.2f} [{:.2f}, {:.2f}]".format(poi["probability"], *poi["ci95"])
@@ -196,9 +155,9 @@ def claims_markdown(tests: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def extra_rows(records: dict) -> tuple[tuple[str, str], ...]:
-    """The rows of :data:`EXTRA_ROWS` that ``records`` has."""
-    return tuple((key, label) for key, label in EXTRA_ROWS if key in records)
+def extra_rows(records: dict) -> tuple[Row, ...]:
+    """The rows beside Table I that ``records`` has."""
+    return tuple(row for row in BESIDE if row.key in records)
 
 
 def write_table(
@@ -254,9 +213,10 @@ def plot_heatmaps(records: dict[str, dict[str, list[dict]]], path: Path) -> None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = (*ROWS, *extra_rows(records))
+    rows = (*TABLE_I, *extra_rows(records))
     fig, axes = plt.subplots(len(rows), len(OBJECTS) + 1, figsize=(2.2 * (len(OBJECTS) + 1), 2.0 * len(rows)))
-    for i, (key, label) in enumerate(rows):
+    for i, row in enumerate(rows):
+        key, label = row.key, row.label
         for j, obj in enumerate(OBJECTS):
             ax = axes[i, j]
             agents = records[key][obj]
@@ -303,7 +263,6 @@ def plot_shift(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = dict(ROWS)
     fig, axes = plt.subplots(
         len(OBJECTS), len(SHIFT_PAIRS), figsize=(4.2 * len(SHIFT_PAIRS), 3.6 * len(OBJECTS))
     )
@@ -331,9 +290,9 @@ def plot_shift(
                     s=2,
                     c=color,
                     alpha=0.4,
-                    label=f"{labels[key]} (shift {shift[key][obj]:.2f})",
+                    label=f"{ROWS[key].label} (shift {shift[key][obj]:.2f})",
                 )
-            ax.set_title(f"{obj}: {labels[agent]} vs {labels[reference]}", fontsize=9)
+            ax.set_title(f"{obj}: {ROWS[agent].label} vs {ROWS[reference].label}", fontsize=9)
             ax.legend(fontsize=7, markerscale=4, loc="best")
             ax.set_xlabel("PC 1")
             ax.set_ylabel("PC 2")
