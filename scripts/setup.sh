@@ -26,7 +26,11 @@ if [ ! -x .tools/bin/uv ]; then
 fi
 # teleop: pynput for chopsticks_keyboard and its test under a virtual display (evdev, one of its
 # dependencies, builds from source: it needs a C compiler). ray: reproduce --jobs=ray and its test.
-UV_PYTHON="$PY" .tools/bin/uv sync --locked --extra dev --extra teleop --extra ray --quiet
+# --compile-bytecode: the installed modules' .pyc written once here (about a minute on 2 cores, the
+# first time only). Without them a process where PYTHONDONTWRITEBYTECODE is set (as on the project's
+# machines) compiles every module it imports, each time: `import lerobot_chopsticks` took 12-14 s of
+# CPU instead of 5, in every CLI, worker and test process.
+UV_PYTHON="$PY" .tools/bin/uv sync --locked --extra dev --extra teleop --extra ray --quiet --compile-bytecode
 
 apt_install() {  # quietly, as root or with sudo; nothing where there is no apt-get
   command -v apt-get >/dev/null || return 0

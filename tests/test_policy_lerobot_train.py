@@ -69,8 +69,14 @@ def test_there_is_one_config_per_table_i_agent_and_it_needs_only_the_dataset(dat
 
 
 @pytest.fixture(scope="module")
-def checkpoints(dataset, tmp_path_factory):
-    """One epoch (ceil(frames / batch) steps) of each policy type, from its Table I config."""
+def clis(dataset, tmp_path_factory):
+    """LeRobot's CLIs on the policies, in one interpreter (a CLI's start-up is most of a run):
+    one epoch (ceil(frames / batch) steps) of each of the paper's policy types from its Table I
+    config, ACT and Diffusion Policy from configs/ on a dataset as collect/convert write it, and
+    lerobot-eval of every checkpoint in the chopsticks env. The paths and the log."""
+    from lerobot_chopsticks.data.synthetic import synthetic_trajectory
+    from lerobot_chopsticks.data.writer import write_dataset
+
     out = tmp_path_factory.mktemp("runs")
     steps = math.ceil(dataset.num_frames / BATCH)
     runs = [
@@ -86,8 +92,53 @@ def checkpoints(dataset, tmp_path_factory):
         )
         for name in TRAINED
     ]
-    run_clis(runs)
-    return {name: out / name / "checkpoints" / "last" / "pretrained_model" for name in TRAINED}
+    written = out / "written"
+    write_dataset([synthetic_trajectory(s, length=40) for s in range(3)], written, "test/ball14", "ball14")
+    args = ["--dataset.repo_id=test/ball14", f"--dataset.root={written}", "--steps=2", "--batch_size=4"]
+    runs += [
+        (
+            "lerobot-train",
+            [f"--config_path={CONFIGS_DIR / f'{name}.json'}", *args, f"--output_dir={out / name}"],
+        )
+        for name in sorted(LEROBOT_POLICIES)
+    ]
+    checkpoints = {name: out / name / "checkpoints" / "last" / "pretrained_model" for name in TRAINED}
+    chunking = {name: out / name / "checkpoints" / "last" / "pretrained_model" for name in LEROBOT_POLICIES}
+    eval_args = ["--env.type=chopsticks", "--eval.batch_size=1"]
+    runs += [
+        (
+            "lerobot-eval",
+            [
+                f"--policy.path={path}",
+                *eval_args,
+                "--env.episode_length=15",
+                "--eval.n_episodes=2",
+                f"--output_dir={out / f'eval_{name}'}",
+            ],
+        )
+        for name, path in checkpoints.items()
+    ]
+    runs += [
+        (
+            "lerobot-eval",
+            [
+                f"--policy.path={path}",
+                *eval_args,
+                "--env.task=ball14",
+                "--env.episode_length=10",
+                "--eval.n_episodes=1",
+                f"--output_dir={out / f'eval_{name}'}",
+            ],
+        )
+        for name, path in sorted(chunking.items())
+    ]
+    log = run_clis(runs)
+    return {"checkpoints": checkpoints, "chunking": chunking, "evals": out, "log": log}
+
+
+@pytest.fixture(scope="module")
+def checkpoints(clis):
+    return clis["checkpoints"]
 
 
 @pytest.mark.slow
@@ -138,67 +189,20 @@ def test_the_ensembles_training_gives_what_its_two_agents_combine_into(checkpoin
 
 
 @pytest.mark.slow
-def test_lerobot_eval_runs_the_checkpoints_in_the_chopsticks_env(checkpoints, tmp_path):
-    pytest.importorskip("lerobot_chopsticks.envs.configuration_chopsticks")
-    runs = [
-        (
-            "lerobot-eval",
-            [
-                f"--policy.path={path}",
-                "--env.type=chopsticks",
-                "--env.episode_length=15",
-                "--eval.n_episodes=2",
-                "--eval.batch_size=1",
-                f"--output_dir={tmp_path / name}",
-            ],
-        )
-        for name, path in checkpoints.items()
-    ]
-    log = run_clis(runs)
-    for name in checkpoints:
-        info = json.loads((tmp_path / name / "eval_info.json").read_text())
+def test_lerobot_eval_runs_the_checkpoints_in_the_chopsticks_env(clis):
+    for name in clis["checkpoints"]:
+        info = json.loads((clis["evals"] / f"eval_{name}" / "eval_info.json").read_text())
         assert info["overall"]["n_episodes"] == 2, name
     # the ensemble's report of the first rollout, logged when the second one resets it
-    assert "bc_knn_ensemble episode (env 0): k-NN on" in log
+    assert "bc_knn_ensemble episode (env 0): k-NN on" in clis["log"]
 
 
 @pytest.mark.slow
-def test_lerobot_policies_train_on_a_written_dataset_and_evaluate_in_the_env(tmp_path):
+def test_lerobot_policies_train_on_a_written_dataset_and_evaluate_in_the_env(clis):
     """ACT and Diffusion Policy from configs/ on a dataset as collect/convert write it: its
     environment_state is the input they need beside the state, and the env provides it."""
-    from lerobot_chopsticks.data.synthetic import synthetic_trajectory
-    from lerobot_chopsticks.data.writer import write_dataset
-
-    root = tmp_path / "ds"
-    write_dataset([synthetic_trajectory(s, length=40) for s in range(3)], root, "test/ball14", "ball14")
-    args = ["--dataset.repo_id=test/ball14", f"--dataset.root={root}", "--steps=2", "--batch_size=4"]
-    runs = [
-        (
-            "lerobot-train",
-            [f"--config_path={CONFIGS_DIR / f'{name}.json'}", *args, f"--output_dir={tmp_path / name}"],
-        )
-        for name in sorted(LEROBOT_POLICIES)
-    ]
-    runs += [
-        (
-            "lerobot-eval",
-            [
-                f"--policy.path={tmp_path / name / 'checkpoints' / 'last' / 'pretrained_model'}",
-                "--env.type=chopsticks",
-                "--env.task=ball14",
-                "--env.episode_length=10",
-                "--eval.n_episodes=1",
-                "--eval.batch_size=1",
-                f"--output_dir={tmp_path / f'eval_{name}'}",
-            ],
-        )
-        for name in sorted(LEROBOT_POLICIES)
-    ]
-    run_clis(runs)
-    for name in LEROBOT_POLICIES:
-        config = json.loads((tmp_path / name / "checkpoints/last/pretrained_model/config.json").read_text())
+    for name, path in clis["chunking"].items():
+        config = json.loads((path / "config.json").read_text())
         assert set(config["input_features"]) == {"observation.state", "observation.environment_state"}, name
-        assert (
-            json.loads((tmp_path / f"eval_{name}" / "eval_info.json").read_text())["overall"]["n_episodes"]
-            == 1
-        )
+        info = json.loads((clis["evals"] / f"eval_{name}" / "eval_info.json").read_text())
+        assert info["overall"]["n_episodes"] == 1, name
