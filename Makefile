@@ -4,10 +4,11 @@
 setup:
 	./scripts/setup.sh
 
-# Main job: the quick reproduction of the paper (issue #7), printing Table I at the end and the
-# rows of the interactive baselines (DART, DAgger; issue #11) beside it.
+# Main job: the quick reproduction of Table I (issue #7) over two training seeds per learned row,
+# printed with its intervals and the paper's claims, within 10 minutes on 2 cores (issue #28). The
+# rows beside it (DART, DAgger) and Fig. 5 (noise_gym) are one resumed command away (README).
 demo: setup
-	MUJOCO_GL=egl .venv/bin/lerobot-chopsticks reproduce --scale=quick --output_dir=outputs/quick --extra_agents='[dart,dagger]'
+	MUJOCO_GL=egl .venv/bin/lerobot-chopsticks reproduce --scale=quick --output_dir=outputs/quick --skip_noise_gym=true
 
 lint: setup
 	.venv/bin/ruff check .

@@ -126,34 +126,20 @@ def test_the_ensemble_is_its_two_agents_and_lerobot_eval_runs_it(tiny_run, tmp_p
 
 
 @pytest.mark.slow
-def test_lerobot_policies_added_to_a_finished_run_are_trained_evaluated_and_reported_beside(tiny_run):
+def test_rows_added_to_a_finished_run_are_trained_evaluated_and_reported_beside(tiny_run):
+    """LeRobot's ACT, DART and DAgger (Diffusion Policy goes the way ACT does: its steps are
+    test_extra_agents_are_lerobot_policies_..., its training and evaluation test_policy_lerobot_train's)."""
     import matplotlib.pyplot as plt
-
-    rerun = rerun_records(tiny_run, "--extra_agents=[act,diffusion]")
-    new = records("eval", ("act", "diffusion")) + records("train", ("act", "diffusion"))
-    assert rerun == sorted([*new, "report.json"])
-    train = json.loads((tiny_run / "stages" / "train__act__cube__1001.json").read_text())["command"]
-    assert "act.json" in train and "--steps=2" in train and "--seed=1001" in train
-    beside = json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"]
-    assert [r["agent"] for r in beside] == ["act", "diffusion"]
-    assert "| ACT |" in (tiny_run / "table_1.md").read_text()
-    assert set(json.loads((tiny_run / "covariate_shift.json").read_text())) >= {"act", "diffusion"}
-    # Two more rows of maps, 2 inches each at 110 dpi.
-    assert plt.imread(tiny_run / "heatmaps.png").shape[0] == 110 * 2 * (len(TABLE_I) + 2)
-    # Left out again, the report is of Table I's rows alone.
-    assert run_tiny(tiny_run) == 0
-    assert json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"] == []
-
-
-@pytest.mark.slow
-def test_dart_and_dagger_rows_train_bc_objc_on_their_own_data_and_are_reported_with_their_labels(tiny_run):
     from lerobot.datasets import LeRobotDataset
 
-    rerun = rerun_records(tiny_run, "--extra_agents=[dart,dagger]")
-    rows = ("bc_objc_dart", "ensemble_dart", "bc_objc_dagger", "ensemble_dagger")
+    rerun = rerun_records(tiny_run, "--extra_agents=[act,dart,dagger]")
+    rows = ("act", "bc_objc_dart", "ensemble_dart", "bc_objc_dagger", "ensemble_dagger")
     new = records("eval", rows) + records("train", rows) + [f"collect_dart__{o}.json" for o in OBJECTS]
     new += [f"dagger__{o}__1__{s}.json" for o in OBJECTS for s in SEEDS]
     assert rerun == sorted([*new, "report.json"])
+    # ACT: its config, for the scale's chunk steps, with the agent's seed.
+    train = json.loads((tiny_run / "stages" / "train__act__cube__1001.json").read_text())["command"]
+    assert "act.json" in train and "--steps=2" in train and "--seed=1001" in train
     # DART: BC+ObjC's config on DART demonstrations (their source says so).
     train = json.loads((tiny_run / "stages" / "train__bc_objc_dart__cube__1000.json").read_text())["command"]
     assert "bc_objc.json" in train and f"--dataset.root={tiny_run / 'data_dart' / 'cube'}" in train
@@ -178,7 +164,15 @@ def test_dart_and_dagger_rows_train_bc_objc_on_their_own_data_and_are_reported_w
         labels["bc_objc_dagger"] == labels["ensemble_dagger"] == round(sum(c["labels"] for c in chains) / 2)
     )
     assert labels["bc_objc_dart"] == labels["ensemble_dart"] == dart.meta.total_frames
-    assert "| BC+ObjC+DAgger |" in (tiny_run / "table_1.md").read_text()
+    assert labels["act"] == demos
+    markdown = (tiny_run / "table_1.md").read_text()
+    assert "| BC+ObjC+DAgger |" in markdown and "| ACT |" in markdown
+    assert set(json.loads((tiny_run / "covariate_shift.json").read_text())) >= set(rows)
+    # A row of maps per row beside Table I, 2 inches each at 110 dpi.
+    assert plt.imread(tiny_run / "heatmaps.png").shape[0] == 110 * 2 * (len(TABLE_I) + len(rows))
+    # Left out again, the report is of Table I's rows alone.
+    assert run_tiny(tiny_run) == 0
+    assert json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"] == []
 
 
 def test_extra_agents_are_lerobot_policies_trained_for_their_configs_steps_at_full_scale(tmp_path, capsys):
@@ -222,23 +216,22 @@ def test_scale_defaults_to_the_papers(capsys):
 
 
 def test_job_records_count_run_time_not_queue_time(tmp_path):
-    import multiprocessing
     import time
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ThreadPoolExecutor
 
     from lerobot_chopsticks.reproduce.jobs import Job, Stages, run_jobs
 
     stages = Stages(tmp_path)
-    jobs = [Job(f"job:{i}", time.sleep, (0.3,)) for i in range(3)]  # one worker: queued one after another
-    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+    # One worker (a thread: run_jobs takes any executor) runs them one after another.
+    jobs = [Job(f"job:{i}", time.sleep, (0.3,)) for i in range(3)]
+    with ThreadPoolExecutor(1) as pool:
         run_jobs(pool, stages, jobs, "test")
     seconds = [json.loads(stages.record(job.name).read_text())["seconds"] for job in jobs]
     assert all(0.25 <= s <= 0.5 for s in seconds), seconds  # the last one queued ~0.6 s
 
 
 def test_unfinished_jobs_start_from_cleared_outputs_and_finished_ones_are_skipped(tmp_path):
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ThreadPoolExecutor
 
     from lerobot_chopsticks.reproduce.jobs import Job, Stages, run_jobs
 
@@ -248,7 +241,7 @@ def test_unfinished_jobs_start_from_cleared_outputs_and_finished_ones_are_skippe
     for path in leftovers.values():
         path.mkdir()
     jobs = [Job(f"job:{name}", dict, (), (path,)) for name, path in leftovers.items()]
-    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+    with ThreadPoolExecutor(1) as pool:
         run_jobs(pool, stages, jobs, "test")
     assert leftovers["done"].is_dir() and not leftovers["todo"].exists()
     assert json.loads(stages.record("job:done").read_text())["seconds"] == 1.0
@@ -269,15 +262,14 @@ def test_a_stage_done_from_other_inputs_runs_again(tmp_path):
 
 
 def test_a_job_waits_for_the_stages_it_comes_after(tmp_path):
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ThreadPoolExecutor
 
     from lerobot_chopsticks.reproduce.jobs import Job, Stages, run_jobs
 
     stages = Stages(tmp_path)
     # Listed first, but os.mkdir of a/b fails unless job "a" has made a/ already.
     jobs = [Job("b", os.mkdir, (tmp_path / "a" / "b",), after=("a",)), Job("a", os.mkdir, (tmp_path / "a",))]
-    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+    with ThreadPoolExecutor(1) as pool:
         run_jobs(pool, stages, jobs, "test")
         assert (tmp_path / "a" / "b").is_dir() and stages.done("a") and stages.done("b")
         with pytest.raises(RuntimeError, match=r"jobs wait on stages that never finish: \['c'\]"):
