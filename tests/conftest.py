@@ -19,11 +19,3 @@ def ray_alone(tmp_path_factory):
     with open(Path(tempfile.gettempdir()) / "lerobot_chopsticks_tests_ray.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         yield
-
-
-def pytest_collection_modifyitems(items):
-    """The files with slow tests first: pytest-xdist (``--dist loadfile``) hands files to its
-    workers in this order, so the long ones start at once instead of ending the run on one worker
-    while the other idles."""
-    slow = {item.path for item in items if item.get_closest_marker("slow")}
-    items.sort(key=lambda item: item.path not in slow)

@@ -117,5 +117,7 @@ def test_two_collect_runs_at_once_one_is_refused(tmp_path):
     first.send_signal(signal.SIGINT)
     _, first_err = first.communicate(timeout=300)  # its fork server may still be importing LeRobot
     assert (second.returncode, second.stderr.splitlines()) == (1, [busy_line(root, first.pid)])
-    assert first.returncode == 130 and first_err.splitlines()[-1].startswith(f"interrupted: {root}")
+    assert first.returncode == 130 and first_err.splitlines()[-1].startswith(f"interrupted: {root}"), (
+        first_err
+    )
     assert not root.exists() and not [p for p in tmp_path.iterdir() if ".staging-" in p.name]

@@ -26,6 +26,7 @@ import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -122,9 +123,14 @@ def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
     pool = _Pool(workers, mp_context=context, initializer=_init_local_worker)
     try:
         yield pool
-    except BaseException:
+    except BaseException as error:
         for process in list(pool._processes.values()):  # Python 3.14: pool.kill_workers()
             process.kill()
+        if isinstance(error, BrokenProcessPool):
+            # A Ctrl-C to the process group ends the workers at once, and on a loaded machine this
+            # process can see them die before its own SIGINT is handled: a moment for that
+            # KeyboardInterrupt (raised here), so that the run ends as interrupted, not as broken.
+            time.sleep(1.0)
         raise
     finally:
         # The workers are done or dead: this returns at once and leaves no queue's semaphore behind.
