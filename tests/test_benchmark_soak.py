@@ -32,7 +32,9 @@ def test_tiny_soak_runs_both_phases_and_reports_memory(tmp_path):
         assert phase["rss_end_mb"] <= phase["rss_peak_mb"]
         assert phase["flat"] == (phase["growth_after_warm_up_mb"] <= found["flat_mb"])
     # Warnings are counted by kind: a long run must not warn, but for Pinocchio's import of hppfcl
-    # (its own deprecation, once, at import).
-    known = {"DeprecationWarning Please update your 'hppfcl' imports to 'coal'"}
-    assert set(found["warnings"]) <= known, found["warnings"]
-    assert all(count == 1 for count in found["warnings"].values()), found["warnings"]
+    # (its own deprecation, once, at import) and LeRobot's record loop on a machine too loaded to
+    # keep 100 Hz (a test run's other worker beside it): timing, not a fault of the loop.
+    hppfcl = "DeprecationWarning Please update your 'hppfcl' imports to 'coal'"
+    slow_loop = "WARNING Record loop is running slower (# Hz) than the target FPS (# Hz)."
+    assert found["warnings"].get(hppfcl, 1) == 1, found["warnings"]
+    assert all(kind == hppfcl or kind.startswith(slow_loop) for kind in found["warnings"]), found["warnings"]

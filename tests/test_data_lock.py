@@ -102,7 +102,9 @@ def test_two_collect_runs_at_once_one_is_refused(tmp_path):
     command = [sys.executable, "-m", "lerobot_chopsticks.cli", "collect", "--env.task=ball14"]
     command += [f"--dataset.root={root}", f"--dataset.repo_id={REPO}", "--workers=1", "--progress=false"]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    first = subprocess.Popen([*command, "--episodes=100"], env=env, stderr=subprocess.PIPE, text=True)
+    # Long enough to be collecting still after the second run (a CLI start-up, seconds): 100
+    # episodes took 15 s once the bytecode was compiled, and were done before the Ctrl-C.
+    first = subprocess.Popen([*command, "--episodes=3000"], env=env, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not (lock_path(root).exists() and lock_path(root).read_text() == f"{first.pid}\n"):
         assert time.monotonic() < deadline and first.poll() is None
