@@ -593,7 +593,8 @@ def run(cfg: ReproduceConfig) -> int:
     )
     print((out / "table_1.md").read_text())
     (out / "stage_times.json").write_text(json.dumps(stage_times(out), indent=2))
+    noise = "" if cfg.skip_noise_gym else ", noise_gym/"
     print(
-        f"Outputs in {out}: table_1.md/json, heatmaps.png, covariate_shift.png/json, stage_times.json, noise_gym/"
+        f"Outputs in {out}: table_1.md/json, heatmaps.png, covariate_shift.png/json, stage_times.json{noise}"
     )
     return 0
