@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 from lerobot_chopsticks.reproduce.jobs import Stages
@@ -43,9 +42,9 @@ def main() -> None:
     scale, stages = SCALES[scale_name], Stages(a.run)
     for seed in a.evaluate:
         for obj in OBJECTS:
-            start = time.perf_counter()
-            result = evaluate(a.run, "bc_objc", obj, scale, seed)
-            stages.finish(f"eval:bc_objc:{obj}:{seed}", time.perf_counter() - start, **result)
+            name = f"eval:bc_objc:{obj}:{seed}"
+            stages.record(name).unlink(missing_ok=True)  # done from the other machine's agent
+            stages.run(name, lambda obj=obj, seed=seed: evaluate(a.run, "bc_objc", obj, scale, seed))
     records = load_records(a.run, list(KEYS), training_seeds(scale.seeds))
     rows = table_rows(records, tuple(ROWS[key] for key in KEYS))
     improvement = {

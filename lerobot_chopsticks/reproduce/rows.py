@@ -12,9 +12,8 @@ class Row:
     key: str  # its name in paths and records (train/<key>/, eval/<key>/)
     label: str  # its name in tables and figures
     config: str | None = None  # configs/<config>.json it trains with; None: not trained here
-    data: str = (
-        "demos"  # what it trains on: the demonstrations, DART's ("dart"), its DAgger chain's ("dagger")
-    )
+    # What it trains on: the demonstrations ("demos"), DART's ("dart"), its DAgger chain's ("dagger").
+    data: str = "demos"
     parts: tuple[str, str] | None = None  # an ensemble, assembled: its BC row and its k-NN row
     own_bc_settings: bool = False  # an ensemble with its BC's settings, not configs/ensemble.json's
     single_agent: bool = False  # one agent whatever the training seeds: nothing random in what it is
