@@ -70,6 +70,7 @@ from lerobot_chopsticks.policies.knn.configuration_knn import KnnConfig  # noqa:
 from lerobot_chopsticks.policies.knn.modeling_knn import KnnPolicy  # noqa: E402
 from lerobot_chopsticks.policies.noise_bc.configuration_noise_bc import NoiseBCConfig  # noqa: E402
 from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import NoiseBCPolicy  # noqa: E402
+from lerobot_chopsticks.reproduce.evaluate import KnnTrace  # noqa: E402
 from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, SCALES  # noqa: E402
 from lerobot_chopsticks.reproduce.report import OBJECTS  # noqa: E402
 
@@ -241,6 +242,7 @@ def bench_select_action(n_frames: int, n_queries: int, chunk_policies: list[str]
         f"{torch.get_num_threads()} torch thread(s) (ms)"
     )
     print(f"{'policy':18}{'p50':>8}{'p90':>8}{'p99':>8}{'target p50':>12}{'bare MLP p50':>14}")
+    trace = KnnTrace(ensemble)
     for policy in (bc, knn, ensemble):
         times = time_select_action(policy, queries)["all"]
         found[policy.name] = {"all": times, "target_p50": targets[policy.name]}
@@ -248,7 +250,8 @@ def bench_select_action(n_frames: int, n_queries: int, chunk_policies: list[str]
             f"{policy.name:18}{times['p50']:8.3f}{times['p90']:8.3f}{times['p99']:8.3f}"
             f"{targets[policy.name]:12.1f}{floor['p50']:14.3f}"
         )
-    reports = ensemble.episode_reports
+    trace.close_batch()
+    reports = trace.episode_reports()
     if reports:
         share = np.mean([r["knn_fraction"] for r in reports])
         print(f"(the ensemble followed the k-NN on {100 * share:.0f}% of these steps)")

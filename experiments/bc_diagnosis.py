@@ -54,9 +54,17 @@ class Agent:
 
     def __init__(self, task: str, policy_path: Path):
         from lerobot_chopsticks.envs import ChopsticksEnvConfig
-        from lerobot_chopsticks.reproduce.evaluate import load_policy
+        from lerobot_chopsticks.reproduce.evaluate import KnnTrace, load_policy
 
         _, self.policy, self.pre, self.post = load_policy(ChopsticksEnvConfig(task=task), policy_path)
+        self.trace = KnnTrace(self.policy) if hasattr(self.policy, "last_used_knn") else None
+
+    def knn_report(self) -> dict:
+        """The ensemble's use of its k-NN in the running episode ({} for the other policies)."""
+        if self.trace is None:
+            return {}
+        self.trace.close_batch()
+        return self.trace.episode_reports()[-1]
 
     def reset(self) -> None:
         for part in (self.policy, self.pre, self.post):
@@ -92,7 +100,7 @@ def rollout(agent: Agent, env, index: int, opened: float) -> dict:
         obs, _, terminated, truncated, info = env.step(action)
         done = terminated or truncated
     step = onset(np.array(commands)[:, OPENING], opened)
-    ensemble_report = getattr(agent.policy, "episode_report", lambda: [{}])()[0]  # bc_knn_ensemble only
+    ensemble_report = agent.knn_report()
     return {
         "seed": seed,
         "success": bool(info["is_success"]),

@@ -1,8 +1,8 @@
-"""bc_knn_ensemble: the switch at alpha, alpha's calibration, per-episode reports, save/load."""
+"""bc_knn_ensemble: the switch at alpha, alpha's calibration, its k-NN trace in evaluation, save/load."""
 
 from __future__ import annotations
 
-import logging
+import copy
 from dataclasses import asdict
 
 import numpy as np
@@ -106,10 +106,13 @@ def test_save_then_load_gives_identical_actions(trained, dataset, tmp_path):
         )
 
 
-def test_reports_per_episode_how_often_it_used_knn(trained, dataset, caplog):
+def test_a_trace_reports_per_episode_how_often_it_used_knn(trained, dataset):
+    from lerobot_chopsticks.reproduce.evaluate import KnnTrace
+
     policy, pre, _ = trained
+    policy = copy.deepcopy(policy)  # the trace wraps this instance's methods
+    trace = KnnTrace(policy)
     policy.reset()
-    policy.episode_reports.clear()
     states = noisy_states(dataset)
     distances = []
     for state in states:  # the threshold in the middle of this episode's distances: both branches
@@ -119,24 +122,20 @@ def test_reports_per_episode_how_often_it_used_knn(trained, dataset, caplog):
         )
     policy.reset()
     policy.config.alpha = float(np.median(distances))
-    try:
-        for state in states:
-            policy.select_action(pre({OBS_STATE: state}))
-        used = [d >= policy.alpha for d in distances]
-        expected = {
-            "steps": len(states),
-            "knn_steps": sum(used),
-            "knn_fraction": sum(used) / len(states),
-            "switches_to_knn": sum(u and not p for u, p in zip(used, [False, *used[:-1]], strict=True)),
-        }
-        assert policy.episode_report() == [expected]
-        with caplog.at_level(logging.INFO):
-            policy.reset()
-        assert policy.episode_reports == [expected]
-        assert f"k-NN on {expected['knn_steps']} of {len(states)} steps" in caplog.text
-        assert policy.episode_report() == []
-    finally:
-        policy.config.alpha = None
+    for state in states:
+        policy.select_action(pre({OBS_STATE: state}))
+    used = [d >= policy.alpha for d in distances]
+    expected = {
+        "steps": len(states),
+        "knn_steps": sum(used),
+        "knn_fraction": sum(used) / len(states),
+        "switches_to_knn": sum(u and not p for u, p in zip(used, [False, *used[:-1]], strict=True)),
+    }
+    assert 0 < expected["knn_steps"] < len(states)
+    assert trace.episode_reports() == []  # the running episode is not closed yet
+    policy.reset()  # closes it, as LeRobot's rollout does before the next batch
+    assert trace.episode_reports() == [expected]
+    assert trace.traces[0].tolist() == used
 
 
 def test_from_agents_gives_the_trained_ensemble_bit_for_bit(trained, dataset):
@@ -235,19 +234,3 @@ def test_knn_shares_cut_each_trace_at_its_episodes_end():
     assert knn_shares(traces, episode_index, episodes=1) == [0.5]
     with pytest.raises(ValueError, match=r"^the ensemble traced 1 episodes of 2$"):
         knn_shares(traces[:1], episode_index, episodes=2)  # never an episode dropped silently
-
-
-def test_a_trace_records_which_steps_followed_the_knn(trained, dataset):
-    policy, pre, _ = trained
-    policy.reset()
-    policy.episode_traces.clear()
-    policy.config.alpha = 0.0  # every distance is at or above it: k-NN on every step
-    try:
-        for state in noisy_states(dataset, 4):
-            policy.select_action(pre({OBS_STATE: state}))
-        np.testing.assert_array_equal(policy.episode_trace(), np.ones((1, 4), dtype=bool))
-        policy.reset()
-        assert len(policy.episode_traces) == 1 and policy.episode_traces[0].tolist() == [True] * 4
-        assert policy.episode_trace().shape == (0, 0)
-    finally:
-        policy.config.alpha = None

@@ -72,6 +72,52 @@ def load_policy(env_cfg, policy_path: Path | None) -> tuple:
     return policy_cfg, policy, preprocessor, postprocessor
 
 
+class KnnTrace:
+    """On which steps of each episode the ensemble followed the k-NN: evaluation-side instrumentation.
+
+    It wraps this policy instance's ``select_action`` (recording its ``last_used_knn``) and ``reset``
+    (which LeRobot's rollout calls before every batch of episodes, closing the running batch's
+    trace). ``traces``: one (steps,) bool array per environment of every closed batch, in order.
+    """
+
+    def __init__(self, policy):
+        self.traces: list[np.ndarray] = []
+        self._steps: list[np.ndarray] = []
+        select_action, reset = policy.select_action, policy.reset
+
+        def traced_select_action(batch, **kwargs):
+            action = select_action(batch, **kwargs)
+            self._steps.append(np.asarray(policy.last_used_knn, dtype=bool))
+            return action
+
+        def traced_reset() -> None:
+            self.close_batch()
+            reset()
+
+        policy.select_action, policy.reset = traced_select_action, traced_reset
+
+    def close_batch(self) -> None:
+        """End the running batch's traces (also before reading the last batch's)."""
+        if self._steps:
+            self.traces.extend(np.stack(self._steps, axis=1))
+        self._steps = []
+
+    def episode_reports(self) -> list[dict[str, float]]:
+        """Per closed trace: its steps, k-NN steps and their fraction, and the switches BC -> k-NN.
+
+        With batched environments each trace runs until its whole batch is done
+        (:func:`knn_shares` cuts it at the episode's own end)."""
+        return [
+            {
+                "steps": len(used),
+                "knn_steps": int(used.sum()),
+                "knn_fraction": int(used.sum()) / len(used),
+                "switches_to_knn": int((used[1:] & ~used[:-1]).sum() + used[0]),
+            }
+            for used in self.traces
+        ]
+
+
 def knn_shares(traces: list[np.ndarray], episode_index: np.ndarray, episodes: int) -> list[float]:
     """Each episode's share of steps on which the ensemble followed the k-NN: its trace (one per
     environment of each batch, in episode order; a batch steps every environment until its last is
@@ -99,6 +145,7 @@ def run_eval_policy(
     vec_env = next(iter(next(iter(envs.values())).values()))
     try:
         policy_cfg, policy, preprocessor, postprocessor = load_policy(env_cfg, policy_path)
+        trace = KnnTrace(policy) if hasattr(policy, "last_used_knn") else None  # the ensemble
         env_pre, env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
         with torch.no_grad():
             info = eval_policy(
@@ -112,9 +159,9 @@ def run_eval_policy(
                 start_seed=start_seed,
                 return_episode_data=True,
             )
-        if hasattr(policy, "episode_traces"):  # the ensemble
-            traces = [*policy.episode_traces, *policy.episode_trace()]
-            info["knn_share"] = knn_shares(traces, info["episodes"]["episode_index"].numpy(), episodes)
+        if trace is not None:
+            trace.close_batch()
+            info["knn_share"] = knn_shares(trace.traces, info["episodes"]["episode_index"].numpy(), episodes)
         return info
     finally:
         vec_env.close()

@@ -7,10 +7,8 @@ needs at least one epoch); before every checkpoint the index is finalised and ``
 on it (unless fixed). :meth:`BCKnnEnsemblePolicy.from_agents` builds the same policy from a trained
 ``noise_bc`` and a ``knn`` agent instead (what the reproduction pipeline does).
 
-At inference it records, per episode and environment, the steps on which it followed the k-NN:
-:meth:`BCKnnEnsemblePolicy.episode_report` counts them and the switches from BC to k-NN in the
-running episode; ``reset()`` (called by lerobot-eval before each rollout) logs the counts and
-appends them to ``episode_reports``, the per-step trace to ``episode_traces``.
+At inference ``last_used_knn`` says, per environment, whether the last action came from the k-NN;
+the evaluation side records it step by step (:class:`lerobot_chopsticks.reproduce.evaluate.KnnTrace`).
 """
 
 from __future__ import annotations
@@ -60,9 +58,7 @@ class BCKnnEnsemblePolicy(CheckedLoad, PreTrainedPolicy):
         self.index = KnnIndex(config.knn)
         self.register_buffer("calibrated_alpha", torch.tensor(float("nan"), dtype=torch.float64))
         self.history = StateHistory(config.knn.n_history)
-        self.episode_reports: list[dict[str, float]] = []
-        self.episode_traces: list[np.ndarray] = []
-        self._trace: list[np.ndarray] = []  # per step of the running episode: the envs on k-NN
+        self.last_used_knn: np.ndarray | None = None  # (B,) bool: the last action's source per env
         if dataset_meta is not None:
             self.network.set_state_stats(frame_state_stats(dataset_meta, config.frame))
 
@@ -162,46 +158,12 @@ class BCKnnEnsemblePolicy(CheckedLoad, PreTrainedPolicy):
     def select_action(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
         self.prepare()
         self.network.check_state_stats()
-        action, use_knn = self.act(self.history.push(batch[OBS_STATE]))
-        self._trace.append(np.asarray(use_knn, dtype=bool))
+        action, self.last_used_knn = self.act(self.history.push(batch[OBS_STATE]))
         return action
 
-    def episode_trace(self) -> np.ndarray:
-        """(envs, steps): on which steps of the running episode each environment followed the k-NN."""
-        return np.stack(self._trace, axis=1) if self._trace else np.zeros((0, 0), dtype=bool)
-
-    def episode_report(self) -> list[dict[str, float]]:
-        """Per environment of the running episode: steps, k-NN steps, their fraction, BC->k-NN switches.
-
-        With batched environments every environment counts until the whole batch is done (the
-        trace, cut at an environment's own end, is exact: ``reproduce.evaluate`` does that).
-        """
-        trace = self.episode_trace()
-        before = np.pad(trace[:, :-1], ((0, 0), (1, 0)))
-        return [
-            {
-                "steps": len(used),
-                "knn_steps": int(used.sum()),
-                "knn_fraction": int(used.sum()) / len(used),
-                "switches_to_knn": int((used & ~used_before).sum()),
-            }
-            for used, used_before in zip(trace, before, strict=True)
-        ]
-
     def reset(self) -> None:
-        for env, report in enumerate(self.episode_report()):
-            logger.info(
-                "bc_knn_ensemble episode (env %d): k-NN on %d of %d steps (%.1f%%), %d switches BC -> k-NN",
-                env,
-                report["knn_steps"],
-                report["steps"],
-                100 * report["knn_fraction"],
-                report["switches_to_knn"],
-            )
-            self.episode_reports.append(report)
-        self.episode_traces.extend(self.episode_trace())
         self.history.reset()
-        self._trace = []
+        self.last_used_knn = None
 
     def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
         self.prepare()
