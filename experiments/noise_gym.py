@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 
 from lerobot_chopsticks.noise_gym.bc import NOISE_SCALES
+from lerobot_chopsticks.noise_gym.cs285 import REFERENCE_DIR
 from lerobot_chopsticks.noise_gym.experiment import DEMOS, PRESETS, TASKS, run_noise_experiment
 
 VALIDATION_SEED_OFFSET = 100
@@ -37,8 +38,16 @@ def main() -> None:
         "--noise-scales", type=lambda s: s.split(","), default=["std"], help="with --validate"
     )
     parser.add_argument("--validation-seeds", type=int, default=3, help="agents per condition in --validate")
+    parser.add_argument(
+        "--reference", type=Path, default=REFERENCE_DIR, help="the CS285 experts' and data's folder"
+    )
     args = parser.parse_args()
-    kwargs = {**PRESETS[args.size], "tasks": args.tasks, "demos": DEMOS if args.demos is None else args.demos}
+    kwargs = {
+        **PRESETS[args.size],
+        "tasks": args.tasks,
+        "demos": DEMOS if args.demos is None else args.demos,
+        "reference_dir": args.reference,
+    }
     if args.validate is None:
         summary = run_noise_experiment(args.out, noise_scale=args.noise_scale, **kwargs)
         print(json.dumps({t: _brief(r) for t, r in summary["tasks"].items()}, indent=2))

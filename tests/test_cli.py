@@ -108,6 +108,11 @@ def test_collect_places_at_random_unless_told_and_the_env_config_keeps_the_grid(
         (["convert", *DATASET], "Missing required field(s) `src`"),
         (["reproduce", "--scale=huge"], "scale must be one of full, quick, tiny; got 'huge'"),
         (["reproduce", "--out=x"], "unrecognized arguments: --out=x"),
+        (
+            ["reproduce", "--noise_gym_reference=/nonexistent/cs285"],
+            "noise_gym_reference: no folder /nonexistent/cs285 (stage 5 reads the CS285 experts there): "
+            "give --noise_gym_reference=PATH or --skip_noise_gym=true",
+        ),
     ],
 )
 def test_a_bad_value_is_one_line_naming_the_field(argv, message, capsys):

@@ -49,6 +49,14 @@ def test_get_task_rejects_unknown_task():
         get_task("Pusher-v5", REFERENCE_DIR)
 
 
+def test_get_task_names_the_missing_reference_file(tmp_path):
+    with pytest.raises(
+        FileNotFoundError, match=rf"^{tmp_path}/expert_policy_Hopper.npz: no such file; Hopper-v5"
+    ):
+        get_task("Hopper-v5", tmp_path)
+    assert get_task("Reacher-v5", tmp_path).data is None  # the analytic experts read no files
+
+
 def test_rollout_records_each_observation_once_in_order():
     import gymnasium as gym
 

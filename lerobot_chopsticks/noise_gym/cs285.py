@@ -1,7 +1,8 @@
 """The paper's MuJoCo demonstrations and experts: UC Berkeley CS285 (Fall 2020) homework 1.
 
-The reference folder (``../shared/reference/cs285_hw1/`` beside the project, see its README)
-holds the homework's pickles as plain ``.npz``: ``expert_data_<Env>-v2.npz`` with keys
+The reference folder (given by the user: ``reproduce --noise_gym_reference=PATH``; a source
+checkout finds ``../shared/reference/cs285_hw1/`` beside the project, see its README) holds the
+homework's pickles as plain ``.npz``: ``expert_data_<Env>-v2.npz`` with keys
 ``path<i>_observation`` / ``path<i>_action`` / ``path<i>_reward`` per trajectory, and
 ``expert_policy_<Env>.npz``, a tanh MLP on normalised observations (``obsnorm_mean``,
 ``obsnorm_meansq``, ``hidden<j>_W`` / ``hidden<j>_b``, ``out_W`` / ``out_b``).
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+# Beside a source checkout only: an installed wheel has no such folder, its user gives the path.
 REFERENCE_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "cs285_hw1"
 
 

@@ -39,6 +39,12 @@ def get_task(name: str, reference_dir: Path) -> Task:
         env, kwargs, has_data = _CS285[name]
         policy = Path(reference_dir) / f"expert_policy_{env}.npz"
         data = Path(reference_dir) / f"expert_data_{env}-v2.npz" if has_data else None
+        for path in (policy, data):
+            if path is not None and not path.is_file():
+                raise FileNotFoundError(
+                    f"{path}: no such file; {name} needs the CS285 homework's expert_policy_{env}.npz"
+                    f"{f' and expert_data_{env}-v2.npz' if has_data else ''} in the reference folder"
+                )
         return Task(name, lambda: ExpertPolicy(policy), kwargs, data)
     if name in EXPERTS:
         return Task(name, EXPERTS[name])

@@ -136,6 +136,9 @@ class ReproduceConfig:
     configs: Path = CONFIGS_DIR
     # leave out stage 5 (noise injection on the paper's MuJoCo tasks)
     skip_noise_gym: bool = False
+    # stage 5's CS285 experts and data (expert_policy_<Env>.npz, expert_data_<Env>-v2.npz);
+    # default: ../shared/reference/cs285_hw1 beside a source checkout
+    noise_gym_reference: Path | None = None
     # rows beside Table I: act, diffusion (LeRobot's), dart, dagger; e.g. '[dart,dagger]'
     extra_agents: list[str] = field(default_factory=list)
     # training seeds per learned row (default: the scale's; full 5, quick 2)
@@ -155,10 +158,20 @@ class ReproduceConfig:
             raise ValueError(f"seeds must be at least 1; got {self.seeds}")
         if self.trainer not in TRAINERS:
             raise ValueError(f"trainer must be one of {', '.join(TRAINERS)}; got {self.trainer!r}")
+        if not self.skip_noise_gym and not self.noise_gym_folder().is_dir():
+            raise ValueError(
+                f"noise_gym_reference: no folder {self.noise_gym_folder()} (stage 5 reads the CS285 "
+                "experts there): give --noise_gym_reference=PATH or --skip_noise_gym=true"
+            )
         if unknown := [a for a in self.extra_agents if a not in EXTRA_AGENTS]:
             raise ValueError(
                 f"extra_agents must be among {', '.join(EXTRA_AGENTS)}; got {', '.join(unknown)}"
             )
+
+    def noise_gym_folder(self) -> Path:
+        from lerobot_chopsticks.noise_gym.cs285 import REFERENCE_DIR
+
+        return self.noise_gym_reference or REFERENCE_DIR
 
 
 def dataset_dir(out: Path, obj: str) -> Path:
@@ -476,11 +489,11 @@ def stage_times(out: Path) -> dict[str, dict]:
     }
 
 
-def noise_gym(out: Path, scale: Scale) -> dict:
+def noise_gym(out: Path, scale: Scale, reference: Path) -> dict:
     from lerobot_chopsticks.noise_gym import PRESETS, run_noise_experiment
 
     with output_to(out / "logs" / "noise_gym.log"):
-        result = run_noise_experiment(out / "noise_gym", **PRESETS[scale.noise_gym])
+        result = run_noise_experiment(out / "noise_gym", **PRESETS[scale.noise_gym], reference_dir=reference)
     return {"tasks": sorted(result["tasks"])}
 
 
@@ -509,7 +522,9 @@ def run(cfg: ReproduceConfig) -> int:
     # One pool for everything after the collection; a job starts once what it reads is done.
     # noise_gym, the longest job and independent of the rest, goes first.
     noise_jobs = (
-        [] if cfg.skip_noise_gym else [Job("noise_gym", noise_gym, (out, scale), (out / "noise_gym",))]
+        []
+        if cfg.skip_noise_gym
+        else [Job("noise_gym", noise_gym, (out, scale, cfg.noise_gym_folder()), (out / "noise_gym",))]
     )
     run_rows = rows_of_run(extra)
     seeds = training_seeds(cfg.seeds or scale.seeds)
