@@ -73,6 +73,7 @@ from lerobot_chopsticks.policies.noise_bc.modeling_noise_bc import NoiseBCPolicy
 from lerobot_chopsticks.reproduce.evaluate import KnnTrace  # noqa: E402
 from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, SCALES  # noqa: E402
 from lerobot_chopsticks.reproduce.report import OBJECTS  # noqa: E402
+from lerobot_chopsticks.training.minibatch import fit, uniform_rows  # noqa: E402
 
 EPISODE_LENGTH = 600
 CONFIGS = CONFIGS_DIR  # lerobot_chopsticks/configs/ (configs/ at the root links there)
@@ -343,15 +344,14 @@ def bare_loop_steps_per_s(dataset, steps: int) -> float:
     policy.network.set_state_stats({"mean": states.mean(0).numpy(), "std": states.std(0).numpy()})
     optimizer = torch.optim.Adam(policy.parameters(), lr=1e-3)
     policy.train()
+
+    def loss_of(rows: Tensor) -> Tensor:
+        return bc_loss(policy.network, policy.config, policy.noise_scales, states[rows], actions[rows], True)[
+            0
+        ]
+
     start = time.perf_counter()
-    for _ in range(steps):
-        rows = torch.randint(len(states), (256,))
-        loss, _ = bc_loss(
-            policy.network, policy.config, policy.noise_scales, states[rows], actions[rows], True
-        )
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
+    fit(loss_of, optimizer, uniform_rows(len(states), 256, steps))
     return steps / (time.perf_counter() - start)
 
 

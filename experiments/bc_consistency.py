@@ -19,7 +19,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from bc_study import Demos, Learner, load_demos, open_loop_errors, report, shadow_expert
+from common.bc_trainer import Learner
+from common.demos import Demos, load_demos
+from common.labellers import shadow_expert
+from common.rollouts import open_loop_errors, report
 
 
 def main() -> None:

@@ -18,15 +18,20 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import bc_study
 import grasp_failures
 import numpy as np
 import torch
+from common.bc_trainer import PhaseBC
+from common.demos import PHASES, Demos, demo_phases, from_frame, load_demos, to_frame
+from common.labellers import make_labeller
+from common.rollouts import privileged_rollout, report
 
 from lerobot_chopsticks.layout import POS
+from lerobot_chopsticks.policies.common.bc import BCNetwork
+from lerobot_chopsticks.seeds import VALIDATION_START_SEED
 
-CLOSE = bc_study.PHASES.index("close")
-LIFT = bc_study.PHASES.index("lift")
+CLOSE = PHASES.index("close")
+LIFT = PHASES.index("lift")
 
 
 def close_steps(phases: np.ndarray, episode: np.ndarray) -> np.ndarray:
@@ -39,11 +44,11 @@ def close_steps(phases: np.ndarray, episode: np.ndarray) -> np.ndarray:
     return steps
 
 
-def fit_along_demos(net, privileged: bool, demos: bc_study.Demos, phases: np.ndarray) -> dict:
+def fit_along_demos(net, privileged: bool, demos: Demos, phases: np.ndarray) -> dict:
     with torch.no_grad():
-        states, _ = bc_study.to_frame(demos.states, None, "object")
+        states, _ = to_frame(demos.states, None, "object")
         out = net(states, torch.as_tensor(phases)) if privileged else net(states)
-        pred = bc_study.from_frame(out, demos.states, "object").numpy()
+        pred = from_frame(out, demos.states, "object").numpy()
     error = 1e3 * (pred[:, POS] - demos.actions[:, POS])
     label = 1e3 * (demos.actions[:, POS] - demos.states[:, POS])
 
@@ -63,7 +68,7 @@ def fit_along_demos(net, privileged: bool, demos: bc_study.Demos, phases: np.nda
         "first_lift_step": medians(first_lift),
         "error_norm_mm_by_phase": {
             name: float(np.median(np.linalg.norm(error[phases == i], axis=1)))
-            for i, name in enumerate(bc_study.PHASES)
+            for i, name in enumerate(PHASES)
         },
     }
 
@@ -72,16 +77,16 @@ def privileged_rollouts(net, episodes: int) -> list[dict]:
     from lerobot_chopsticks.sim.env import ChopsticksEnv
 
     env = ChopsticksEnv("cube", placement="random")
-    opened = bc_study.make_labeller("cube")._opened
+    opened = make_labeller("cube")._opened
     rows = []
-    for seed in range(bc_study.VALIDATION_START_SEED, bc_study.VALIDATION_START_SEED + episodes):
-        episode = bc_study.privileged_rollout(env, net, "object", "cube", seed)
+    for seed in range(VALIDATION_START_SEED, VALIDATION_START_SEED + episodes):
+        episode = privileged_rollout(env, net, "object", "cube", seed)
         features = grasp_failures.close_onset_features(episode.states, opened)
         rows.append(
             {
                 "seed": seed,
                 "success": episode.success,
-                "phase_steps": {p: episode.phases.count(p) for p in bc_study.PHASES},
+                "phase_steps": {p: episode.phases.count(p) for p in PHASES},
                 "close_onset": None
                 if features is None
                 else dict(zip(grasp_failures.FEATURES, features, strict=True)),
@@ -103,21 +108,19 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     hidden = [int(h) for h in args.hidden.split("x")]
-    net = (bc_study.PhaseBC if args.privileged else bc_study.BCNetwork)(hidden, residual_pose=True)
+    net = (PhaseBC if args.privileged else BCNetwork)(hidden, residual_pose=True)
     net.load_state_dict(torch.load(args.load))
     net.eval()
-    demos = bc_study.load_demos(args.data, args.demos)
+    demos = load_demos(args.data, args.demos)
     result = {
         "args": {k: str(v) for k, v in vars(args).items()},
-        "along_demos": fit_along_demos(
-            net, args.privileged, demos, bc_study.demo_phases(args.data, demos, "cube")
-        ),
+        "along_demos": fit_along_demos(net, args.privileged, demos, demo_phases(args.data, demos, "cube")),
     }
     if args.rollouts:
         if not args.privileged:
             p.error("--rollouts is for a privileged network (bc_study.py rollouts evaluates the others)")
         result["rollouts"] = privileged_rollouts(net, args.rollouts)
-    bc_study.report(result, args.out)
+    report(result, args.out)
 
 
 if __name__ == "__main__":

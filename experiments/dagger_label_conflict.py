@@ -19,7 +19,8 @@ import itertools
 from pathlib import Path
 
 import numpy as np
-from bc_study import load_demos, report, to_frame
+from common.demos import load_demos, to_frame
+from common.rollouts import report
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
-from bc_study import report
+from common.rollouts import report
 
 from lerobot_chopsticks.layout import OBJECT
 from lerobot_chopsticks.sim.env import ChopsticksEnv

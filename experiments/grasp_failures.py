@@ -4,7 +4,7 @@ pose at the start of the close compared with the demonstrations'.
     .venv/bin/python experiments/grasp_failures.py --task cube --data outputs/x/data/cube \
         --seed 1001 --out outputs/x/grasp_failures_cube.json
 
-Trains the chosen configuration in process (``bc_study.train``: residual pose, the paper's noise,
+Trains the chosen configuration in process (``common/bc_trainer.py``'s ``train``: residual pose, the paper's noise,
 the opening's own eta 0.5, lerobot-train's clipping and sampling order), rolls it out on the
 validation placements with the ``settle`` labeller in shadow (which names the phase), and reports
 per failure the phases reached and how far the object rose; then, at the close onset (the first
@@ -22,12 +22,16 @@ import json
 from argparse import Namespace
 from pathlib import Path
 
-import bc_study
 import mujoco
 import numpy as np
 import torch
+from common.bc_trainer import Learner, load_net, settings_from, train
+from common.demos import load_demos
+from common.labellers import make_labeller
+from common.rollouts import Episode, evaluate, summarise
 
 from lerobot_chopsticks.layout import OBJECT, OPENING, POS, QUAT
+from lerobot_chopsticks.seeds import VALIDATION_START_SEED
 
 FEATURES = ("object_dip_mm", "rel_x_mm", "rel_y_mm", "rel_z_mm", "tip_dz_next_10_mm")
 
@@ -72,7 +76,7 @@ def summarise_features(rows: list[list[float]]) -> dict:
     }
 
 
-def failure(episode: bc_study.Episode) -> dict:
+def failure(episode: Episode) -> dict:
     rise = episode.states[:, OBJECT][:, 2] - episode.states[0, OBJECT][2]
     phases = episode.phases
     return {
@@ -90,7 +94,7 @@ def handover(policy, task: str, seed: int, after: int) -> tuple[bool, bool]:
     from lerobot_chopsticks.sim.env import ChopsticksEnv
 
     env = ChopsticksEnv(task, placement="random")
-    labeller = bc_study.make_labeller(task, "settle")
+    labeller = make_labeller(task, "settle")
     obs, _ = env.reset(seed=seed)
     lifts, done, info = 0, False, {}
     while not done:
@@ -115,8 +119,8 @@ def main() -> None:
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args()
     torch.set_num_threads(1)
-    demos = bc_study.load_demos(args.data)
-    settings = bc_study.settings_from(
+    demos = load_demos(args.data)
+    settings = settings_from(
         Namespace(
             residual=True,
             eta=0.1,
@@ -128,7 +132,7 @@ def main() -> None:
         )
     )
     if args.load is None:
-        net = bc_study.train(
+        net = train(
             demos.states,
             demos.actions,
             settings,
@@ -139,10 +143,10 @@ def main() -> None:
             epoch_sampling=True,
         )
     else:  # e.g. a DAgger round's network (bc_study.py dagger --save)
-        net = bc_study.load_net(args.load, settings)
-    learner = bc_study.Learner(net, "object")
-    episodes = bc_study.evaluate(learner, args.task, args.episodes, labeller="settle")
-    opened = bc_study.make_labeller(args.task, "settle")._opened
+        net = load_net(args.load, settings)
+    learner = Learner(net, "object")
+    episodes = evaluate(learner, args.task, args.episodes, labeller="settle")
+    opened = make_labeller(args.task, "settle")._opened
     demo_rows = [
         close_onset_features(demos.states[demos.episode == e], opened)
         for e in np.unique(demos.episode)[: args.demo_episodes]
@@ -154,12 +158,12 @@ def main() -> None:
             groups["agent_successes" if e.success else "agent_failures_that_closed"].append(row)
     result = {
         "args": {k: str(v) for k, v in vars(args).items()},
-        "validation": bc_study.summarise(episodes),
+        "validation": summarise(episodes),
         "failures": [failure(e) for e in episodes if not e.success],
         "at_close_onset": {k: summarise_features([r for r in v if r is not None]) for k, v in groups.items()},
     }
     handed = [
-        handover(learner, args.task, bc_study.VALIDATION_START_SEED + i, args.handover_after)
+        handover(learner, args.task, VALIDATION_START_SEED + i, args.handover_after)
         for i in range(args.episodes)
     ]
     result["handover_to_labeller"] = {

@@ -33,7 +33,6 @@ from agent_seeds import (
     train_and_evaluate,
     validation_record,
 )
-from bc_study import VALIDATION_START_SEED
 from scipy.stats import fisher_exact
 
 from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS
@@ -45,7 +44,7 @@ from lerobot_chopsticks.reproduce.pipeline import (
 )
 from lerobot_chopsticks.reproduce.report import OBJECTS, wilson
 from lerobot_chopsticks.reproduce.rows import ENSEMBLE_KNN, ROWS
-from lerobot_chopsticks.seeds import TRAINING_SEED
+from lerobot_chopsticks.seeds import TRAINING_SEED, VALIDATION_START_SEED
 
 AGENT = ROWS["ensemble"].parts[0]  # bc_objc_noise: the BC of the Ensemble row
 

@@ -21,13 +21,15 @@ import sys
 from pathlib import Path
 
 import torch
+from common.bc_trainer import Learner
+from common.demos import load_demos, to_frame
+from common.rollouts import evaluate, summarise
 
-sys.path.insert(0, str(Path(__file__).parent))
-import bc_study
+from lerobot_chopsticks.training.minibatch import fit, uniform_rows
 
 
 def validation(net, task: str) -> dict:
-    return bc_study.summarise(bc_study.evaluate(bc_study.Learner(net.eval(), "object"), task, 25))
+    return summarise(evaluate(Learner(net.eval(), "object"), task, 25))
 
 
 def policy_for(run: Path, seed: int, meta):
@@ -84,8 +86,8 @@ def step_identity(root: Path) -> dict:
         finally:
             lerobot_train.update_policy, sys.argv = update_policy, argv
     batch, policy = captured["batch"], captured["policy"]
-    demos = bc_study.load_demos(root)
-    states, actions = bc_study.to_frame(demos.states, demos.actions, "object")
+    demos = load_demos(root)
+    states, actions = to_frame(demos.states, demos.actions, "object")
     rows = batch["index"].long()
     policy.load_state_dict(captured["before"])
     torch.set_rng_state(captured["rng"])
@@ -135,13 +137,12 @@ def main() -> None:
     opt = torch.optim.Adam(policy.network.parameters(), lr=1e-3)
     policy.train()
     if a.mode == "study-batches":
-        demos = bc_study.load_demos(root)
-        s, act = bc_study.to_frame(demos.states, demos.actions, "object")
-        gen = torch.Generator().manual_seed(seed)
+        demos = load_demos(root)
+        s, act = to_frame(demos.states, demos.actions, "object")
         zeros = torch.zeros(256)
         batches = (
             {OBS_STATE: s[i], ACTION: act[i], "frame_index": zeros, "episode_index": zeros}
-            for i in (torch.randint(len(s), (256,), generator=gen) for _ in range(a.steps))
+            for i in uniform_rows(len(s), 256, a.steps, torch.Generator().manual_seed(seed))
         )
     else:
         from lerobot.policies import make_pre_post_processors
@@ -159,11 +160,7 @@ def main() -> None:
                         return
 
         batches = lerobot_batches()
-    for batch in batches:
-        loss, _ = policy.forward(batch)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+    fit(lambda batch: policy.forward(batch)[0], opt, batches)
     print(json.dumps(validation(policy.network, "cube")))
 
 

@@ -11,6 +11,7 @@ from torch import nn
 
 from lerobot_chopsticks.noise import inject_state_noise
 from lerobot_chopsticks.policies.common.mlp import build_mlp
+from lerobot_chopsticks.training.minibatch import fit, uniform_rows
 
 
 @contextmanager
@@ -82,14 +83,12 @@ def train_bc(
     with torch.random.fork_rng():  # seeded initial weights without touching the caller's RNG
         torch.manual_seed(seed)
         net = build_mlp(x.shape[1], y.shape[1])
-    optimizer = torch.optim.Adam(net.parameters(), lr=lr)
-    batches = torch.Generator().manual_seed(seed)
     noise = torch.Generator().manual_seed(seed + 1_000_003)
-    for _ in range(steps):
-        idx = torch.randint(len(x), (batch_size,), generator=batches)
+
+    def loss_of(idx: torch.Tensor) -> torch.Tensor:
         xb, _ = inject_state_noise(x[idx], sigma_hat, eta, fraction, generator=noise)
-        loss = nn.functional.mse_loss(net((xb - mean) / scale), y[idx])
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
+        return nn.functional.mse_loss(net((xb - mean) / scale), y[idx])
+
+    rows = uniform_rows(len(x), batch_size, steps, torch.Generator().manual_seed(seed))
+    fit(loss_of, torch.optim.Adam(net.parameters(), lr=lr), rows)
     return BCAgent(net, mean, scale)
