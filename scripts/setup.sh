@@ -30,7 +30,7 @@ fi
 # first time only). Without them a process where PYTHONDONTWRITEBYTECODE is set (as on the project's
 # machines) compiles every module it imports, each time: `import lerobot_chopsticks` took 12-14 s of
 # CPU instead of 5, in every CLI, worker and test process.
-UV_PYTHON="$PY" .tools/bin/uv sync --locked --extra dev --extra teleop --extra ray --quiet --compile-bytecode
+UV_PYTHON="$PY" .tools/bin/uv sync --locked --extra dev --extra teleop --extra ray --extra hardware --quiet --compile-bytecode
 
 apt_install() {  # quietly, as root or with sudo; nothing where there is no apt-get
   command -v apt-get >/dev/null || return 0
