@@ -201,12 +201,9 @@ class ChopsticksEnv(gym.Env):
     @property
     def state(self) -> np.ndarray:
         """The 11-D state: tip pose by the believed model, the opening, the tracked object."""
-        state = np.empty(layout.STATE_DIM)
-        state[:7] = self.kinematics.tip_pose(self.arm_q)
-        state[layout.OPENING] = self.data.qpos[self._open_qpos]
-        state[layout.OBJECT] = self.data.qpos[self._obj_qpos : self._obj_qpos + 3]
-        state[layout.QUAT] = layout.canonicalize_quat(state[layout.QUAT])
-        return state
+        return self.kinematics.state(
+            self.arm_q, self.data.qpos[self._open_qpos], self.data.qpos[self._obj_qpos : self._obj_qpos + 3]
+        )
 
     def _observation(self) -> dict[str, np.ndarray]:
         state = self.state
@@ -278,12 +275,7 @@ class ChopsticksEnv(gym.Env):
         # obvious ones at a fraction of their overhead (minimum/maximum with the bound first is
         # np.clip, also for a signed zero); tests/test_sim_trajectories.py checks it bit for bit.
         action = self._check_action(action)
-        target = action[layout.POS]
-        position = np.minimum(WORKSPACE_HIGH, np.maximum(WORKSPACE_LOW, target))
-        low, high = OPENING_RANGE
-        opening = min(high, max(low, float(action[layout.OPENING])))
-        clamped = bool((position != target).any() or opening != action[layout.OPENING])
-        q_target, ik_residual = self.kinematics.solve_ik(position, action[layout.QUAT], self.arm_q)
+        q_target, opening, clamped, ik_residual = self.kinematics.joint_targets(action, self.arm_q)
         if self.actuation_noise > 0:
             q_target += self._episode_rng.normal(0.0, self.actuation_noise, 6)
         self.data.ctrl[:6] = q_target

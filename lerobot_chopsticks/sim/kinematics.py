@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import math
 from functools import cache
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pinocchio as pin
 
+from lerobot_chopsticks import layout
+from lerobot_chopsticks.layout import OPENING_RANGE, WORKSPACE_HIGH, WORKSPACE_LOW
 from lerobot_chopsticks.sim.scene import ARM_JOINTS, OPENING_JOINT, ROBOT_XML
 
 # Perturbation scale at model_error = 1: per joint placement and at the stick mounting. Gives
@@ -26,11 +29,13 @@ _EYE6 = np.eye(6)
 
 
 @cache
-def _nominal_model() -> pin.Model:
-    """Pinocchio model of chopsticks_robot.xml with a "tip" frame at the MJCF site of that name."""
-    model = pin.buildModelFromMJCF(str(ROBOT_XML))
-    mj = mujoco.MjModel.from_xml_path(str(ROBOT_XML))
+def _nominal_model(mjcf: str) -> pin.Model:
+    """Pinocchio model of an MJCF of the robot with a "tip" frame at the MJCF site of that name."""
+    model = pin.buildModelFromMJCF(mjcf)
+    mj = mujoco.MjModel.from_xml_path(mjcf)
     sid = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, "tip")
+    if sid < 0:
+        raise ValueError(f"{mjcf}: no site named 'tip' (the chopsticks' tip frame)")
     body = mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_BODY, mj.site_bodyid[sid])
     parent = model.frames[model.getFrameId(body)]
     site = pin.SE3(pin.Quaternion(*mj.site_quat[sid]).matrix(), mj.site_pos[sid].copy())
@@ -38,7 +43,9 @@ def _nominal_model() -> pin.Model:
         pin.Frame("tip", parent.parentJoint, model.getFrameId(body), parent.placement * site, pin.OP_FRAME)
     )
     if tuple(model.names[1:]) != (*ARM_JOINTS, OPENING_JOINT):
-        raise RuntimeError(f"unexpected joint order in {ROBOT_XML}: {list(model.names[1:])}")
+        raise ValueError(
+            f"{mjcf}: the joints must be {[*ARM_JOINTS, OPENING_JOINT]} in this order, got {list(model.names[1:])}"
+        )
     return model
 
 
@@ -53,12 +60,13 @@ class Kinematics:
     """Forward and inverse kinematics of the chopsticks' tip frame, for the 6 arm joints.
 
     Configurations ``q`` are the 6 arm joint angles (the opening hinge does not move the tip).
+    ``mjcf``: the robot's description (the simulated robot's by default; a real arm's own).
     """
 
-    def __init__(self, model_error: float = 0.0, seed: int = 0):
+    def __init__(self, model_error: float = 0.0, seed: int = 0, mjcf: Path | str = ROBOT_XML):
         if model_error < 0:
             raise ValueError(f"model_error must be >= 0, got {model_error}")
-        self.model = _nominal_model().copy()
+        self.model = _nominal_model(str(mjcf)).copy()
         if model_error > 0:
             rng = np.random.default_rng(seed)
             for j in range(1, len(ARM_JOINTS) + 1):
@@ -69,6 +77,10 @@ class Kinematics:
         self.tip_id = self.model.getFrameId("tip")
         self.lower = self.model.lowerPositionLimit[:6].copy()
         self.upper = self.model.upperPositionLimit[:6].copy()
+        self.opening_limits = (
+            float(self.model.lowerPositionLimit[6]),
+            float(self.model.upperPositionLimit[6]),
+        )
         self._q = np.zeros(self.model.nq)  # the full configuration (arm + opening), reused per call
         self._err = np.empty(6)
 
@@ -132,3 +144,28 @@ class Kinematics:
             q = q + jac.T @ np.linalg.solve(normal, err)
             np.minimum(upper, np.maximum(lower, q, out=q), out=q)
         return q, residual
+
+    def joint_targets(self, action: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, float, bool, float]:
+        """The joint targets of a target pose ``action`` (8,) from the arm at ``q``: the position
+        clamped to the workspace, the opening to its range, then IK from ``q``.
+
+        Returns ``(q_target (6,), opening, clamped, ik_residual)``; both backends (the simulation
+        and the hardware) command their joints with it.
+        """
+        target = action[layout.POS]
+        position = np.minimum(WORKSPACE_HIGH, np.maximum(WORKSPACE_LOW, target))
+        low, high = OPENING_RANGE
+        opening = min(high, max(low, float(action[layout.OPENING])))
+        clamped = bool((position != target).any() or opening != action[layout.OPENING])
+        q_target, ik_residual = self.solve_ik(position, action[layout.QUAT], q)
+        return q_target, opening, clamped, ik_residual
+
+    def state(self, q: np.ndarray, opening: float, object_position: np.ndarray) -> np.ndarray:
+        """The 11-D state of the arm at ``q`` (6,): the tip pose by this model (its quaternion with
+        w >= 0), the opening and the object's position."""
+        state = np.empty(layout.STATE_DIM)
+        state[:7] = self.tip_pose(q)
+        state[layout.OPENING] = opening
+        state[layout.OBJECT] = object_position
+        state[layout.QUAT] = layout.canonicalize_quat(state[layout.QUAT])
+        return state
