@@ -1,0 +1,3 @@
+from .config_natnet import NatNetTeleopConfig
+
+__all__ = ["NatNetTeleopConfig"]
