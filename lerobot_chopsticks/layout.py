@@ -54,6 +54,18 @@ UNITS: dict[str, str] = {
 }
 
 
+# The robot's joints, in the MJCF's order (sim/assets/chopsticks_robot.xml): the 6 arm joints and
+# the chopsticks' opening hinge; a real arm's servos are named after them too.
+ARM_JOINTS: tuple[str, ...] = (
+    "base_yaw",
+    "shoulder_pitch",
+    "elbow_pitch",
+    "wrist_pitch",
+    "wrist_yaw",
+    "wrist_roll",
+)
+OPENING_JOINT = "opening"
+
 # The paper records and commands at 100 Hz (Appendix A): one action per 1 / FPS s.
 FPS = 100
 # Targets outside this box (tip position, m) are clamped into it.

@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 from lerobot_chopsticks import layout
+from lerobot_chopsticks.layout import ARM_JOINTS
 from lerobot_chopsticks.sim.env import FPS, HOLD_TIME, LIFT_HEIGHT, ChopsticksEnv, orientation_quat
 from lerobot_chopsticks.sim.expert import SQUEEZE
-from lerobot_chopsticks.sim.scene import ARM_JOINTS, sticks
+from lerobot_chopsticks.sim.scene import sticks
 
 HOLD_STEPS = round(HOLD_TIME * FPS)
 GRASP_QUAT = orientation_quat(0.0, 0.65, 0.15)  # sticks pointing down-forward, as the expert holds them

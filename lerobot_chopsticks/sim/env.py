@@ -23,7 +23,9 @@ import numpy as np
 from lerobot_chopsticks import layout
 from lerobot_chopsticks.env_settings import DEFAULTS
 from lerobot_chopsticks.layout import (
+    ARM_JOINTS,
     FPS,
+    OPENING_JOINT,
     OPENING_RANGE,
     WORKSPACE_HIGH,
     WORKSPACE_LOW,
@@ -31,9 +33,7 @@ from lerobot_chopsticks.layout import (
 )
 from lerobot_chopsticks.sim.kinematics import Kinematics
 from lerobot_chopsticks.sim.scene import (
-    ARM_JOINTS,
     BOTTOM_STICK_GEOMS,
-    OPENING_JOINT,
     TOP_STICK_GEOMS,
     build_model,
     control_substeps,

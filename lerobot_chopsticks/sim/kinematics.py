@@ -17,8 +17,8 @@ import numpy as np
 import pinocchio as pin
 
 from lerobot_chopsticks import layout
-from lerobot_chopsticks.layout import OPENING_RANGE, WORKSPACE_HIGH, WORKSPACE_LOW
-from lerobot_chopsticks.sim.scene import ARM_JOINTS, OPENING_JOINT, ROBOT_XML
+from lerobot_chopsticks.layout import ARM_JOINTS, OPENING_JOINT, OPENING_RANGE, WORKSPACE_HIGH, WORKSPACE_LOW
+from lerobot_chopsticks.sim.scene import ROBOT_XML
 
 # Perturbation scale at model_error = 1: per joint placement and at the stick mounting. Gives
 # a tip error of a few mm over the workspace (measured by benchmarks/bench_sim.py).

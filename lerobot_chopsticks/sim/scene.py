@@ -21,15 +21,6 @@ ASSETS = Path(__file__).parent / "assets"
 ROBOT_XML = ASSETS / "chopsticks_robot.xml"
 SCENE_XML = ASSETS / "scene.xml"
 
-ARM_JOINTS: tuple[str, ...] = (
-    "base_yaw",
-    "shoulder_pitch",
-    "elbow_pitch",
-    "wrist_pitch",
-    "wrist_yaw",
-    "wrist_roll",
-)
-OPENING_JOINT = "opening"
 BOTTOM_STICK_GEOMS = ("bottom_rear", "bottom_front")
 TOP_STICK_GEOMS = ("top_rear", "top_front")
 
