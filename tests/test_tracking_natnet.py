@@ -23,15 +23,13 @@ from lerobot_chopsticks.layout import ACTION_NAMES, OPENING_RANGE
 from lerobot_chopsticks.robots.chopsticks.chopsticks import ChopsticksRobot
 from lerobot_chopsticks.teleoperators.natnet.config_natnet import NatNetTeleopConfig
 from lerobot_chopsticks.teleoperators.natnet.natnet import NatNetTeleop
-from lerobot_chopsticks.tracking import (
-    NatNetConfig,
+from lerobot_chopsticks.tracking.config_natnet import NatNetConfig
+from lerobot_chopsticks.tracking.natnet_source import (
     NatNetRigidBodySource,
     StalePoseError,
     UnknownRigidBodyError,
-    fit_base_transform,
-    frame_quaternion,
-    pivot_calibration,
 )
+from lerobot_chopsticks.tracking.transforms import fit_base_transform, frame_quaternion, pivot_calibration
 
 BODIES = ["cube", "chopstick_bottom", "chopstick_top"]
 # Motive's default frame is Y up; this base transform turns it into the robot's Z up (+90 deg about

@@ -6,21 +6,7 @@ robot reads the object from it; the ``chopsticks_natnet`` teleoperator reads the
 
 Calibration, once per set-up: the tracker-to-robot-base transform (``NatNetConfig.base_translation``
 / ``base_quaternion``) with :func:`fit_base_transform` from points known in both frames, described
-in :mod:`.natnet_source`. Importing this package does not import ``natnet`` (``connect()`` does).
+in :mod:`.natnet_source`. The package imports nothing itself: the device configs import
+:mod:`.config_natnet` (numpy only); ``natnet`` and scipy come with :mod:`.natnet_source` and
+:mod:`.transforms` when a device connects.
 """
-
-from .config_natnet import TRANSMISSIONS, NatNetConfig
-from .natnet_source import NatNetRigidBodySource, StalePoseError, TrackedPose, UnknownRigidBodyError
-from .transforms import fit_base_transform, frame_quaternion, pivot_calibration
-
-__all__ = [
-    "TRANSMISSIONS",
-    "NatNetConfig",
-    "NatNetRigidBodySource",
-    "StalePoseError",
-    "TrackedPose",
-    "UnknownRigidBodyError",
-    "fit_base_transform",
-    "frame_quaternion",
-    "pivot_calibration",
-]

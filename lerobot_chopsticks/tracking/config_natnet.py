@@ -8,9 +8,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .transforms import normalized_quat
+import numpy as np
 
 TRANSMISSIONS = ("multicast", "unicast")
+
+
+def normalized_quat(q, what: str = "quaternion", tol: float = 1e-3) -> np.ndarray:
+    """``q`` (w, x, y, z) as a unit float array; a norm farther than ``tol`` from 1 is an error."""
+    q = np.asarray(q, dtype=np.float64).reshape(-1)
+    if q.shape != (4,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"{what} must be 4 finite numbers (w, x, y, z), got {q.tolist()}")
+    norm = float(np.linalg.norm(q))
+    if abs(norm - 1.0) > tol:
+        raise ValueError(f"{what} (w, x, y, z) must be a unit quaternion, got {q.tolist()} (norm {norm:.6g})")
+    return q / norm
 
 
 @dataclass

@@ -36,8 +36,8 @@ import numpy as np
 
 from lerobot_chopsticks.layout import canonicalize_quat
 
-from .config_natnet import NatNetConfig
-from .transforms import normalized_quat, quat_mul, quat_to_matrix
+from .config_natnet import NatNetConfig, normalized_quat
+from .transforms import quat_mul, quat_to_matrix
 
 logger = logging.getLogger(__name__)
 

@@ -1,4 +1,4 @@
-"""Rigid transforms for tracking, and the two calibrations they need (numpy only, cheap to import).
+"""Rigid transforms for tracking (scipy's ``Rotation``), and the calibrations they need.
 
 Quaternions are (w, x, y, z), unit length, as in :mod:`lerobot_chopsticks.layout`. A pose is a
 position (3,) and a quaternion (4,); ``compose(a, b)`` is the pose ``a * b`` (``b`` expressed in
@@ -16,74 +16,41 @@ Calibrations (docs in :mod:`lerobot_chopsticks.tracking` and the teleoperator's 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
+
+from lerobot_chopsticks.layout import canonicalize_quat
 
 
-def normalized_quat(q, what: str = "quaternion", tol: float = 1e-3) -> np.ndarray:
-    """``q`` (w, x, y, z) as a unit float array; a norm farther than ``tol`` from 1 is an error."""
-    q = np.asarray(q, dtype=np.float64).reshape(-1)
-    if q.shape != (4,) or not np.all(np.isfinite(q)):
-        raise ValueError(f"{what} must be 4 finite numbers (w, x, y, z), got {q.tolist()}")
-    norm = float(np.linalg.norm(q))
-    if abs(norm - 1.0) > tol:
-        raise ValueError(f"{what} (w, x, y, z) must be a unit quaternion, got {q.tolist()} (norm {norm:.6g})")
-    return q / norm
+def _rotation(q: np.ndarray) -> Rotation:
+    return Rotation.from_quat(np.asarray(q, dtype=np.float64), scalar_first=True)
+
+
+def _quat(rotation: Rotation) -> np.ndarray:
+    """(w, x, y, z) with w >= 0."""
+    return canonicalize_quat(rotation.as_quat(scalar_first=True))
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix (3, 3) of the unit quaternion ``q`` (w, x, y, z)."""
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    return _rotation(q).as_matrix()
 
 
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z), w >= 0, of the rotation matrix ``R`` (Shepperd's method)."""
-    R = np.asarray(R, dtype=np.float64)
-    trace = R[0, 0] + R[1, 1] + R[2, 2]
-    if trace > 0:
-        s = 2.0 * np.sqrt(1.0 + trace)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = [(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s]
-    else:
-        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0 else q
+    """Unit quaternion (w, x, y, z), w >= 0, of the rotation matrix ``R``."""
+    return _quat(Rotation.from_matrix(R))
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product ``a * b`` of quaternions (w, x, y, z): rotate by ``b``, then by ``a``."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
-    )
+    """Hamilton product ``a * b`` of quaternions (w, x, y, z): rotate by ``b``, then by ``a`` (w >= 0)."""
+    return _quat(_rotation(a) * _rotation(b))
 
 
 def compose(
     position_a: np.ndarray, quat_a: np.ndarray, position_b: np.ndarray, quat_b: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The pose ``a * b``: position ``p_a + R_a p_b``, orientation ``q_a q_b`` (canonical, w >= 0)."""
-    position = position_a + quat_to_matrix(quat_a) @ position_b
-    quat = quat_mul(quat_a, quat_b)
-    quat /= np.linalg.norm(quat)
-    return position, (-quat if quat[0] < 0 else quat)
+    rotation_a = _rotation(quat_a)
+    return position_a + rotation_a.apply(position_b), _quat(rotation_a * _rotation(quat_b))
 
 
 def fit_base_transform(tracker_points, base_points) -> tuple[np.ndarray, np.ndarray]:
@@ -100,12 +67,11 @@ def fit_base_transform(tracker_points, base_points) -> tuple[np.ndarray, np.ndar
     if P.shape != Q.shape or P.ndim != 2 or P.shape[1] != 3 or len(P) < 3:
         raise ValueError(f"need two matching (N >= 3, 3) point arrays, got {P.shape} and {Q.shape}")
     p0, q0 = P.mean(axis=0), Q.mean(axis=0)
-    U, S, Vt = np.linalg.svd((P - p0).T @ (Q - q0))
-    if S[1] < 1e-9 * max(S[0], 1e-12):
+    spread = np.linalg.svd(P - p0, compute_uv=False)
+    if spread[1] < 1e-9 * max(spread[0], 1e-12):
         raise ValueError("the points are (nearly) collinear: the rotation is not determined")
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
-    R = Vt.T @ D @ U.T
-    return q0 - R @ p0, matrix_to_quat(R)
+    rotation, _ = Rotation.align_vectors(Q - q0, P - p0)  # Kabsch: Q - q0 ~ R (P - p0)
+    return q0 - rotation.apply(p0), _quat(rotation)
 
 
 def pivot_calibration(positions, quaternions) -> tuple[np.ndarray, float]:
@@ -121,7 +87,7 @@ def pivot_calibration(positions, quaternions) -> tuple[np.ndarray, float]:
     qs = np.asarray(quaternions, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3 or qs.shape != (len(p), 4) or len(p) < 3:
         raise ValueError(f"need (N >= 3, 3) positions and (N, 4) quaternions, got {p.shape} and {qs.shape}")
-    A = np.concatenate([np.hstack([quat_to_matrix(q / np.linalg.norm(q)), -np.eye(3)]) for q in qs])
+    A = np.concatenate([np.hstack([matrix, -np.eye(3)]) for matrix in _rotation(qs).as_matrix()])
     b = -p.reshape(-1)
     x, *_ = np.linalg.lstsq(A, b, rcond=None)
     residual = float(np.sqrt(np.mean((A @ x - b) ** 2)))

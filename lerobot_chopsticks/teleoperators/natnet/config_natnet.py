@@ -7,8 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from lerobot.teleoperators.config import TeleoperatorConfig
 
-from lerobot_chopsticks.tracking.config_natnet import NatNetConfig
-from lerobot_chopsticks.tracking.transforms import normalized_quat
+from lerobot_chopsticks.tracking.config_natnet import NatNetConfig, normalized_quat
 
 
 @TeleoperatorConfig.register_subclass("chopsticks_natnet")

@@ -49,8 +49,9 @@ from lerobot.utils.decorators import check_if_already_connected, check_if_not_co
 
 from lerobot_chopsticks.devices import PoseTargetTeleop
 from lerobot_chopsticks.layout import ACTION_NAMES, OPENING_RANGE
+from lerobot_chopsticks.tracking.config_natnet import normalized_quat
 from lerobot_chopsticks.tracking.natnet_source import NatNetRigidBodySource, TrackedPose
-from lerobot_chopsticks.tracking.transforms import compose, normalized_quat, quat_to_matrix
+from lerobot_chopsticks.tracking.transforms import compose, quat_to_matrix
 
 from .config_natnet import NatNetTeleopConfig
 
