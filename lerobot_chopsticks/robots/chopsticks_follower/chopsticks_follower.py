@@ -85,6 +85,8 @@ class ChopsticksFollower(Robot):
         self._ticks_per_rad = resolution / (2 * math.pi)
         self.cameras = make_cameras_from_configs(config.cameras)
         self.kinematics = None  # the MJCF's Pinocchio model, built at connect()
+        self.tracker = None  # NatNetRigidBodySource while connected with tracking
+        self._object_lost = False
         self._last_action_at: float | None = None
         self._observed: tuple[float, dict[str, int]] = (-math.inf, {})  # (when, positions) last read
         self._actions = 0
@@ -140,6 +142,12 @@ class ChopsticksFollower(Robot):
         self.configure()
         for camera in self.cameras.values():
             camera.connect()
+        if self.config.tracking is not None:
+            from lerobot_chopsticks.tracking.natnet_source import NatNetRigidBodySource
+
+            self.tracker = NatNetRigidBodySource(self.config.tracking)
+            self.tracker.connect()
+            self.tracker.latest(self.config.object_body)  # an unknown name fails here, listing the known
         self._last_action_at = None
         logger.info(f"{self} connected on {self.config.port}.")
 
@@ -205,6 +213,9 @@ class ChopsticksFollower(Robot):
         self.bus.port_handler.is_open = False
         for camera in self.cameras.values():
             camera.disconnect()
+        if self.tracker is not None:
+            self.tracker.disconnect()
+            self.tracker = None
         if still_on:
             logger.error(f"{self}: torque may still be on for {still_on}; " + "; ".join(faults))
         logger.info(f"{self} disconnected.")
@@ -227,7 +238,22 @@ class ChopsticksFollower(Robot):
         return positions if time.monotonic() - read_at < OBSERVATION_REUSE_S else self._read_positions()
 
     def _object_position(self) -> np.ndarray:
-        return np.full(3, np.nan)
+        """The tracked object's centre in the robot base frame; NaN when unknown (logged once a loss)."""
+        if self.tracker is None:
+            return np.full(3, np.nan)
+        pose = self.tracker.latest(self.config.object_body)
+        if pose.stale:
+            if not self._object_lost:
+                logger.warning(
+                    f"{self}: the object '{self.config.object_body}' is not tracked ({pose.reason}); "
+                    "its position is observed as NaN until it is"
+                )
+            self._object_lost = True
+            return np.full(3, np.nan)
+        if self._object_lost:
+            logger.info(f"{self}: the object '{self.config.object_body}' is tracked again")
+            self._object_lost = False
+        return np.asarray(pose.position, dtype=np.float64)
 
     @check_if_not_connected
     def get_observation(self) -> RobotObservation:
@@ -255,8 +281,9 @@ class ChopsticksFollower(Robot):
             q = self.angles(self._present_positions())
             q_target, opening, _, _ = self.kinematics.joint_targets(target, q[:6])
             wanted = np.append(q_target, opening)
-            step = self.config.max_joint_step
-            goal = q + np.clip(wanted - q, -step, step)
+            # The whole step scaled down (not each joint clipped), so the tip keeps its direction.
+            largest = np.abs(wanted - q).max()
+            goal = q + (wanted - q) * min(1.0, self.config.max_joint_step / largest) if largest > 0 else wanted
             self.bus.sync_write("Goal_Position", self.ticks(goal), normalize=False)
             self._actions += 1
             if self._actions % FAULT_CHECK_EVERY == 0:

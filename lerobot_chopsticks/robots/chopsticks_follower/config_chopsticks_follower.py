@@ -15,6 +15,7 @@ from lerobot.cameras import CameraConfig
 from lerobot.robots.config import RobotConfig
 
 from lerobot_chopsticks.layout import ARM_JOINTS, OPENING_JOINT
+from lerobot_chopsticks.tracking.config_natnet import NatNetConfig
 
 
 @dataclass
@@ -54,8 +55,10 @@ class ChopsticksFollowerConfig(RobotConfig):
     # approached from the present angles again (at most max_joint_step per action).
     hold_after_s: float = 0.1
     disable_torque_on_disconnect: bool = True
-    # Where the object's position comes from: a motion-capture rigid body of this name; without
-    # tracking, the object position is unknown and observed as NaN (never a made-up position).
+    # Where the object's position comes from: the motion-capture rigid body ``object_body`` of the
+    # NatNet stream ``tracking`` (its pivot at the object's centre). Without tracking, or while the
+    # body is not tracked, the object position is observed as NaN (never a made-up position).
+    tracking: NatNetConfig | None = None
     object_body: str = "object"
     cameras: dict[str, CameraConfig] = field(default_factory=dict)
 
