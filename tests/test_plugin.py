@@ -14,8 +14,13 @@ import pytest
 OUR_TYPES = {
     "PreTrainedConfig": {"noise_bc", "knn", "bc_knn_ensemble", "chopsticks_expert"},
     "EnvConfig": {"chopsticks"},
-    "RobotConfig": {"chopsticks"},
-    "TeleoperatorConfig": {"chopsticks_pose_stream", "chopsticks_keyboard", "chopsticks_gamepad"},
+    "RobotConfig": {"chopsticks", "chopsticks_follower"},
+    "TeleoperatorConfig": {
+        "chopsticks_pose_stream",
+        "chopsticks_keyboard",
+        "chopsticks_gamepad",
+        "chopsticks_natnet",
+    },
 }
 
 

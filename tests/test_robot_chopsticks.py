@@ -139,8 +139,6 @@ def test_bad_actions_are_rejected_with_the_key_named(tmp_path):
 
 
 def test_config_validation():
-    with pytest.raises(ValueError, match=r"docs/ROBOT\.md"):
-        ChopsticksRobotConfig(backend="hardware")
     with pytest.raises(ValueError, match="divide"):
         ChopsticksRobotConfig(fps=30)
 

@@ -1,4 +1,5 @@
-"""Configuration of the chopstick robot (``--robot.type=chopsticks``).
+"""Configuration of the simulated chopstick robot (``--robot.type=chopsticks``; the real one is
+``chopsticks_follower``, with the same observation and action).
 
 Cheap to import: no MuJoCo here; the simulation starts in ``ChopsticksRobot.connect()``.
 """
@@ -12,7 +13,6 @@ from lerobot.robots.config import RobotConfig
 from lerobot_chopsticks.env_settings import DEFAULTS
 from lerobot_chopsticks.layout import FPS
 
-BACKENDS = ("sim",)
 # Optional action key (not an action feature, so never recorded): a truthy value asks the sim
 # backend to reset the scene, the way a person re-places the object between physical episodes.
 SCENE_RESET = "scene.reset"
@@ -21,8 +21,6 @@ SCENE_RESET = "scene.reset"
 @RobotConfig.register_subclass("chopsticks")
 @dataclass
 class ChopsticksRobotConfig(RobotConfig):
-    # Only "sim" (MuJoCo, in-process) exists; docs/ROBOT.md specifies what a hardware backend implements.
-    backend: str = "sim"
     # Control rate: each send_action advances the simulation by 1/fps s, so a loop paced at this fps
     # (lerobot-record/-replay/-teleoperate's --fps or --dataset.fps) runs the sim in real time.
     fps: int = FPS
@@ -48,10 +46,5 @@ class ChopsticksRobotConfig(RobotConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        if self.backend not in BACKENDS:
-            raise ValueError(
-                f"robot.backend={self.backend!r} is not available; implemented: {list(BACKENDS)}. "
-                "A hardware backend must implement the joint-level interface in docs/ROBOT.md."
-            )
         if self.fps <= 0 or FPS % self.fps:
             raise ValueError(f"robot.fps must divide the simulation's {FPS} Hz control rate, got {self.fps}")
