@@ -13,7 +13,7 @@ rigid body fed from the twin's physics) stand in for the hardware; everything fr
 Reports per episode whether the twin's own success check fired (the object held 1 s in the air),
 the recorded frames against the 100 Hz the loop is paced at, and the wire traffic per control tick.
 
-    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_twin_record.py [--episodes 1] [--out FILE.json]
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_twin_record.py [--task cube] [--seed 0] [--policy DIR] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -35,10 +35,26 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episodes", type=int, default=1)
     parser.add_argument("--episode-time-s", type=float, default=12.0)
+    parser.add_argument(
+        "--policy", type=Path, help="a pretrained_model folder (default: the scripted expert)"
+    )
+    parser.add_argument(
+        "--believed-model",
+        action="store_true",
+        help="the robot's state by the simulation's believed kinematics (what simulated demonstrations saw)",
+    )
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as work:
-        found = session(args.task, args.seed, args.episodes, args.episode_time_s, Path(work))
+        found = session(
+            args.task,
+            args.seed,
+            args.episodes,
+            args.episode_time_s,
+            Path(work),
+            args.policy,
+            args.believed_model,
+        )
     print(json.dumps(found, indent=2))
     if args.out:
         args.out.write_text(json.dumps(found, indent=2) + "\n")

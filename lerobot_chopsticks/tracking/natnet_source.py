@@ -164,6 +164,10 @@ class NatNetRigidBodySource:
             ) from None
         except natnet.NatNetError as e:
             raise ConnectionError(f"cannot open the sockets for {where}: {e}") from e
+        except TypeError as e:  # natnet 0.3 parsing a frame of data before the server's info
+            raise ConnectionError(
+                f"{where} sent a frame of data before its reply to the connect request ({e}); connect again"
+            ) from e
         version = tuple(client.protocol_version.components)
         if version[:2] < MIN_PROTOCOL:
             client.shutdown()

@@ -237,11 +237,6 @@ class NatNetServer:
                 continue
             message_id = struct.unpack_from("<H", data)[0]
             self.requests.append(message_id)
-            with self._lock:
-                if message_id == NAT_DISCONNECT:
-                    self._clients.pop(sender, None)
-                elif message_id == NAT_CONNECT or sender in self._clients:
-                    self._clients[sender] = time.monotonic()
             reply = {
                 NAT_CONNECT: self.server_info,
                 NAT_REQUEST_MODELDEF: self.model_definitions,
@@ -252,6 +247,13 @@ class NatNetServer:
                 reply = lambda: _packet(NAT_UNRECOGNIZED_REQUEST, b"")  # noqa: E731
             if reply is not None:
                 self._send(self._command, reply(), sender)
+            # A client gets frames once it has the reply to its connect, as from Motive (natnet 0.3
+            # fails to parse a frame that comes before the server's info).
+            with self._lock:
+                if message_id == NAT_DISCONNECT:
+                    self._clients.pop(sender, None)
+                elif message_id == NAT_CONNECT or sender in self._clients:
+                    self._clients[sender] = time.monotonic()
 
     def _send_frames(self) -> None:
         period = 1.0 / self.rate_hz

@@ -3,6 +3,7 @@ policy; what ``benchmarks/bench_twin_record.py`` and ``tests/test_twin_record.py
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import threading
 import time
@@ -91,37 +92,64 @@ def expert_policy(task: str, out: Path) -> Path:
     return out
 
 
-def session(task: str, seed: int, episodes: int, episode_time_s: float, work: Path) -> dict:
+def believed_kinematics():
+    """The robot's kinematics as the simulation's controller believes them (``model_error`` of the
+    env defaults): the model the states of simulated demonstrations were computed with, while the
+    twin's arm is the MJCF itself."""
+    from functools import partial
+
+    from lerobot_chopsticks.env_settings import DEFAULTS
+    from lerobot_chopsticks.sim.kinematics import Kinematics
+
+    return mock.patch(
+        "lerobot_chopsticks.sim.kinematics.Kinematics",
+        partial(Kinematics, DEFAULTS.model_error, DEFAULTS.model_error_seed),
+    )
+
+
+def session(
+    task: str,
+    seed: int,
+    episodes: int,
+    episode_time_s: float,
+    work: Path,
+    policy: Path | None = None,
+    believed_model: bool = False,
+) -> dict:
+    """Calibrate, record ``episodes`` with ``policy`` (a ``pretrained_model`` folder; None: the
+    scripted expert), replay the first; the numbers of the session. ``believed_model``: the robot
+    computes its state with :func:`believed_kinematics` instead of its MJCF's."""
     from lerobot.datasets import LeRobotDataset
     from lerobot.scripts import lerobot_replay, lerobot_rollout
 
-    policy = expert_policy(task, work / "expert")
+    policy = policy or expert_policy(task, work / "expert")
     root = work / "dataset"
     with tracked_twin(task, seed) as (twin, tracker, successes):
         args = robot_args(twin, tracker, work / "calibration")
         calibrate(twin, args)
         twin.reset_traffic()
         start = time.perf_counter()
-        run_cli(
-            lerobot_rollout,
-            [
-                *args,
-                "--strategy.type=episodic",
-                f"--policy.path={policy}",
-                f"--fps={FPS}",
-                f"--dataset.repo_id=local/rollout_chopsticks_twin_{task}",
-                f"--dataset.root={root}",
-                f"--dataset.fps={FPS}",
-                f"--dataset.num_episodes={episodes}",
-                f"--dataset.episode_time_s={episode_time_s}",
-                "--dataset.reset_time_s=0",
-                "--dataset.push_to_hub=false",
-                "--dataset.video=false",
-                f"--dataset.single_task=pick up the {task}",
-                "--return_to_initial_position=false",
-                "--play_sounds=false",
-            ],
-        )
+        with believed_kinematics() if believed_model else contextlib.nullcontext():
+            run_cli(
+                lerobot_rollout,
+                [
+                    *args,
+                    "--strategy.type=episodic",
+                    f"--policy.path={policy}",
+                    f"--fps={FPS}",
+                    f"--dataset.repo_id=local/rollout_chopsticks_twin_{task}",
+                    f"--dataset.root={root}",
+                    f"--dataset.fps={FPS}",
+                    f"--dataset.num_episodes={episodes}",
+                    f"--dataset.episode_time_s={episode_time_s}",
+                    "--dataset.reset_time_s=0",
+                    "--dataset.push_to_hub=false",
+                    "--dataset.video=false",
+                    f"--dataset.single_task=pick up the {task}",
+                    "--return_to_initial_position=false",
+                    "--play_sounds=false",
+                ],
+            )
         seconds = time.perf_counter() - start
         traffic = twin.traffic()
         dataset = LeRobotDataset(f"local/rollout_chopsticks_twin_{task}", root=root)
@@ -138,6 +166,8 @@ def session(task: str, seed: int, episodes: int, episode_time_s: float, work: Pa
         )
         return {
             "task": task,
+            "policy": str(policy),
+            "believed_model": believed_model,
             "episodes_recorded": dataset.num_episodes,
             "twin_success": bool(successes),
             "success_at_sim_s": round(successes[0], 2) if successes else None,

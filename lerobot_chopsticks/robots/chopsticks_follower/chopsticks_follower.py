@@ -185,11 +185,14 @@ class ChopsticksFollower(Robot):
         logger.info(f"{self}: calibration saved to {self.calibration_fpath}")
 
     def _set_position_mode(self) -> None:
-        """Position mode on every servo: the one whose position limits the servo enforces itself."""
+        """Position mode on the arm's servos (the mode whose position limits the servo enforces
+        itself); current-based position on the chopsticks', so that a squeeze is force-limited, as
+        LeRobot's arms do with their grippers."""
         from lerobot.motors.dynamixel import OperatingMode
 
-        for joint in JOINTS:
+        for joint in ARM_JOINTS:
             self.bus.write("Operating_Mode", joint, OperatingMode.POSITION.value)
+        self.bus.write("Operating_Mode", OPENING_JOINT, OperatingMode.CURRENT_POSITION.value)
 
     def configure(self) -> None:
         with self.bus.torque_disabled():
@@ -281,9 +284,12 @@ class ChopsticksFollower(Robot):
             q = self.angles(self._present_positions())
             q_target, opening, _, _ = self.kinematics.joint_targets(target, q[:6])
             wanted = np.append(q_target, opening)
-            # The whole step scaled down (not each joint clipped), so the tip keeps its direction.
-            largest = np.abs(wanted - q).max()
-            goal = q + (wanted - q) * min(1.0, self.config.max_joint_step / largest) if largest > 0 else wanted
+            # The arm's step scaled down as a whole (not each joint clipped), so the tip keeps its
+            # direction. The opening is not limited: a grasp commands it below the object's width
+            # to squeeze, so it stays away from its target (its servo limits the force instead).
+            largest = np.abs(q_target - q[:6]).max()
+            scale = min(1.0, self.config.max_joint_step / largest) if largest > 0 else 1.0
+            goal = np.append(q[:6] + (q_target - q[:6]) * scale, opening)
             self.bus.sync_write("Goal_Position", self.ticks(goal), normalize=False)
             self._actions += 1
             if self._actions % FAULT_CHECK_EVERY == 0:
