@@ -61,6 +61,7 @@ HARDWARE_ERRORS = {
 }
 # send_action starts from the positions get_observation read this recently (s), else reads them.
 OBSERVATION_REUSE_S = 0.015
+LATE_REPLY_S = 0.01  # longer than a chain's replies to one instruction take at 1 Mbps
 FAULT_CHECK_EVERY = 50  # actions between two reads of every servo's Hardware_Error_Status (0.5 s)
 
 
@@ -230,8 +231,23 @@ class ChopsticksFollower(Robot):
             print(f"'{joint}' servo id set to {self.bus.motors[joint].id}")
 
     # ----------------------------------------------------------------------------- the loop
+    def _drop_late_replies(self) -> None:
+        """Wait for the replies still in flight and drop them: the SDK flushes only its output before
+        an instruction, and a late status packet left in the input would be read as the answer to
+        the next one (a servo's Present_Position taken for its Hardware_Error_Status)."""
+        time.sleep(LATE_REPLY_S)
+        self.bus.port_handler.ser.reset_input_buffer()
+
+    def _retried(self, transaction):
+        """``transaction()``, and once more after :meth:`_drop_late_replies` if it fails."""
+        try:
+            return transaction()
+        except Exception:
+            self._drop_late_replies()
+            return transaction()
+
     def _read_positions(self) -> dict[str, int]:
-        positions = self.bus.sync_read("Present_Position", normalize=False, num_retry=1)
+        positions = self._retried(lambda: self.bus.sync_read("Present_Position", normalize=False))
         self._observed = (time.monotonic(), positions)
         return positions
 
@@ -318,7 +334,7 @@ class ChopsticksFollower(Robot):
 
     # ----------------------------------------------------------------------------- faults
     def _check_hardware_errors(self) -> None:
-        status = self.bus.sync_read("Hardware_Error_Status", normalize=False)
+        status = self._retried(lambda: self.bus.sync_read("Hardware_Error_Status", normalize=False))
         if faults := [self._describe(j, self._error_names(v)) for j, v in status.items() if v]:
             raise RuntimeError("; ".join(faults))
 
@@ -338,7 +354,9 @@ class ChopsticksFollower(Robot):
             return [f"the serial port {self.config.port} is gone (unplugged?)"]
         answering, faults = self._answering()
         try:
-            status = self.bus.sync_read("Hardware_Error_Status", answering, normalize=False, num_retry=2)
+            status = self._retried(
+                lambda: self.bus.sync_read("Hardware_Error_Status", answering, normalize=False)
+            )
         except Exception:
             return faults
         return faults + [self._describe(j, self._error_names(v)) for j, v in status.items() if v]
@@ -348,7 +366,7 @@ class ChopsticksFollower(Robot):
         answering, faults = [], []
         for joint in JOINTS:
             try:
-                self.bus.ping(joint, num_retry=2, raise_on_error=True)
+                self._retried(lambda joint=joint: self.bus.ping(joint, raise_on_error=True))
             except RuntimeError:
                 pass  # it answers, with an error bit
             except Exception as error:
@@ -361,20 +379,21 @@ class ChopsticksFollower(Robot):
         """Torque off on every servo that takes it; the joints whose servo is still torqued (a servo
         shut down by its own error has its torque off already, though it answers the write with an
         error)."""
-        self.bus.port_handler.clearPort()  # what a failed transaction left, as LeRobot's disconnect does
-        self.bus.port_handler.is_using = False
+        self.bus.port_handler.is_using = False  # what a failed transaction left, as LeRobot's disconnect does
         for joint in JOINTS:
             with contextlib.suppress(Exception):
-                self.bus.write("Torque_Enable", joint, 0, num_retry=2)
+                self._retried(lambda joint=joint: self.bus.write("Torque_Enable", joint, 0))
         answering = self._answering()[0]
         try:
-            torque = self.bus.sync_read("Torque_Enable", answering, normalize=False, num_retry=2)
+            torque = self._retried(lambda: self.bus.sync_read("Torque_Enable", answering, normalize=False))
         except Exception:
             return list(JOINTS)
         return [j for j in JOINTS if torque.get(j, 1)]
 
     def _fail(self, doing: str, error: Exception) -> None:
         """Torque off (as far as the bus still answers), then raise naming the servos at fault."""
+        with contextlib.suppress(Exception):
+            self._drop_late_replies()
         faults = self._faults()
         still_on = self._torque_off() if os.path.exists(self.config.port) else list(JOINTS)
         torque = f"torque may still be on for {still_on}" if still_on else "torque is off"
