@@ -222,3 +222,39 @@ def test_a_vanished_port_is_one_clear_error(robot, twin):
     assert f"the serial port {twin.port} is gone" in message
     robot.disconnect()  # closes what is left, no error
     assert not robot.is_connected
+
+
+@pytest.mark.slow  # LeRobot's baud-rate search: a broadcast ping per rate and servo (~40 s)
+def test_lerobot_setup_motors_gives_factory_fresh_servos_their_ids(tmp_path, monkeypatch):
+    """All seven servos new (ID 1 at 57 600 bps); the operator connects one at a time when asked."""
+    import re
+    import sys
+
+    from lerobot.scripts import lerobot_setup_motors
+
+    fresh = {joint: {"ID": 1, "Baud_Rate": 1} for joint in JOINTS}
+    with DynamixelTwin(registers=fresh, env_kwargs={"model_error": 0, "actuation_noise": 0}) as twin:
+
+        def connect_only(prompt=""):
+            joint = re.search(r"'(\w+)' servo only", prompt).group(1)
+            for other in JOINTS:
+                twin.silence(other, other != joint)
+            return ""
+
+        monkeypatch.setattr("builtins.input", connect_only)
+        args = [
+            "--robot.type=chopsticks_follower",
+            f"--robot.port={twin.port}",
+            f"--robot.calibration_dir={tmp_path}",
+        ]
+        monkeypatch.setattr(sys, "argv", ["lerobot-setup-motors", *args])
+        lerobot_setup_motors.main()
+        for joint in JOINTS:
+            twin.silence(joint, False)
+        servos = ChopsticksFollowerConfig(port=twin.port).motors
+        assert {j: (twin.servo(j).id, twin.servo(j).baudrate) for j in JOINTS} == {
+            j: (servos[j].id, 1_000_000) for j in JOINTS
+        }
+        bus = ChopsticksFollower(ChopsticksFollowerConfig(port=twin.port, calibration_dir=tmp_path)).bus
+        bus.connect()  # LeRobot's handshake: every servo answers with its model number
+        bus.port_handler.closePort()
