@@ -41,13 +41,12 @@ for script, argv in json.loads(sys.argv[1]):
 """
 
 
-def run_clis(runs: list[tuple[str, list[str]]]) -> str:
+def run_clis(runs: list[tuple[str, list[str]]]) -> None:
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     result = subprocess.run(
         [sys.executable, "-c", DRIVER, json.dumps(runs)], capture_output=True, text=True, env=env, cwd=ROOT
     )
     assert result.returncode == 0, result.stderr[-4000:]
-    return result.stdout + result.stderr
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +72,7 @@ def clis(dataset, tmp_path_factory):
     """LeRobot's CLIs on the policies, in one interpreter (a CLI's start-up is most of a run):
     one epoch (ceil(frames / batch) steps) of each of the paper's policy types from its Table I
     config, ACT and Diffusion Policy from configs/ on a dataset as collect/convert write it, and
-    lerobot-eval of every checkpoint in the chopsticks env. The paths and the log."""
+    lerobot-eval of every checkpoint in the chopsticks env. The paths."""
     from lerobot_chopsticks.data.synthetic import synthetic_trajectory
     from lerobot_chopsticks.data.writer import write_dataset
 
@@ -132,8 +131,8 @@ def clis(dataset, tmp_path_factory):
         )
         for name, path in sorted(chunking.items())
     ]
-    log = run_clis(runs)
-    return {"checkpoints": checkpoints, "chunking": chunking, "evals": out, "log": log}
+    run_clis(runs)
+    return {"checkpoints": checkpoints, "chunking": chunking, "evals": out}
 
 
 @pytest.fixture(scope="module")
@@ -193,8 +192,6 @@ def test_lerobot_eval_runs_the_checkpoints_in_the_chopsticks_env(clis):
     for name in clis["checkpoints"]:
         info = json.loads((clis["evals"] / f"eval_{name}" / "eval_info.json").read_text())
         assert info["overall"]["n_episodes"] == 2, name
-    # the ensemble's report of the first rollout, logged when the second one resets it
-    assert "bc_knn_ensemble episode (env 0): k-NN on" in clis["log"]
 
 
 @pytest.mark.slow

@@ -11,11 +11,10 @@ import numpy as np
 import pytest
 
 from lerobot_chopsticks import layout
+from lerobot_chopsticks.layout import ARM_JOINTS, OPENING_JOINT
 from lerobot_chopsticks.objects import OBJECTS
 from lerobot_chopsticks.sim.env import ChopsticksEnv
 from lerobot_chopsticks.sim.scene import (
-    ARM_JOINTS,
-    OPENING_JOINT,
     ROBOT_XML,
     build_model,
     control_substeps,

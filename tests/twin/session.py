@@ -107,6 +107,34 @@ def believed_kinematics():
     )
 
 
+def record(
+    args: list[str], policy: Path, root: Path, task: str, episodes: int, episode_time_s: float
+) -> None:
+    """lerobot-rollout's episodic strategy (what records in LeRobot 0.6) with ``policy`` on the robot."""
+    from lerobot.scripts import lerobot_rollout
+
+    run_cli(
+        lerobot_rollout,
+        [
+            *args,
+            "--strategy.type=episodic",
+            f"--policy.path={policy}",
+            f"--fps={FPS}",
+            f"--dataset.repo_id=local/rollout_chopsticks_twin_{task}",
+            f"--dataset.root={root}",
+            f"--dataset.fps={FPS}",
+            f"--dataset.num_episodes={episodes}",
+            f"--dataset.episode_time_s={episode_time_s}",
+            "--dataset.reset_time_s=0",
+            "--dataset.push_to_hub=false",
+            "--dataset.video=false",
+            f"--dataset.single_task=pick up the {task}",
+            "--return_to_initial_position=false",
+            "--play_sounds=false",
+        ],
+    )
+
+
 def session(
     task: str,
     seed: int,
@@ -120,7 +148,7 @@ def session(
     scripted expert), replay the first; the numbers of the session. ``believed_model``: the robot
     computes its state with :func:`believed_kinematics` instead of its MJCF's."""
     from lerobot.datasets import LeRobotDataset
-    from lerobot.scripts import lerobot_replay, lerobot_rollout
+    from lerobot.scripts import lerobot_replay
 
     policy = policy or expert_policy(task, work / "expert")
     root = work / "dataset"
@@ -130,26 +158,7 @@ def session(
         twin.reset_traffic()
         start = time.perf_counter()
         with believed_kinematics() if believed_model else contextlib.nullcontext():
-            run_cli(
-                lerobot_rollout,
-                [
-                    *args,
-                    "--strategy.type=episodic",
-                    f"--policy.path={policy}",
-                    f"--fps={FPS}",
-                    f"--dataset.repo_id=local/rollout_chopsticks_twin_{task}",
-                    f"--dataset.root={root}",
-                    f"--dataset.fps={FPS}",
-                    f"--dataset.num_episodes={episodes}",
-                    f"--dataset.episode_time_s={episode_time_s}",
-                    "--dataset.reset_time_s=0",
-                    "--dataset.push_to_hub=false",
-                    "--dataset.video=false",
-                    f"--dataset.single_task=pick up the {task}",
-                    "--return_to_initial_position=false",
-                    "--play_sounds=false",
-                ],
-            )
+            record(args, policy, root, task, episodes, episode_time_s)
         seconds = time.perf_counter() - start
         traffic = twin.traffic()
         dataset = LeRobotDataset(f"local/rollout_chopsticks_twin_{task}", root=root)

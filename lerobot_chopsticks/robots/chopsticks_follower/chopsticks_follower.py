@@ -62,6 +62,7 @@ HARDWARE_ERRORS = {
 # send_action starts from the positions get_observation read this recently (s), else reads them.
 OBSERVATION_REUSE_S = 0.015
 LATE_REPLY_S = 0.01  # longer than a chain's replies to one instruction take at 1 Mbps
+TRANSACTION_TRIES = 3
 FAULT_CHECK_EVERY = 50  # actions between two reads of every servo's Hardware_Error_Status (0.5 s)
 
 
@@ -239,12 +240,14 @@ class ChopsticksFollower(Robot):
         self.bus.port_handler.ser.reset_input_buffer()
 
     def _retried(self, transaction):
-        """``transaction()``, and once more after :meth:`_drop_late_replies` if it fails."""
-        try:
-            return transaction()
-        except Exception:
-            self._drop_late_replies()
-            return transaction()
+        """``transaction()``, tried again after :meth:`_drop_late_replies` while it fails, up to
+        ``TRANSACTION_TRIES`` times (a status packet missed once is noise; that often, a fault)."""
+        for _ in range(TRANSACTION_TRIES - 1):
+            try:
+                return transaction()
+            except Exception:
+                self._drop_late_replies()
+        return transaction()
 
     def _read_positions(self) -> dict[str, int]:
         positions = self._retried(lambda: self.bus.sync_read("Present_Position", normalize=False))
