@@ -52,6 +52,9 @@ def robot_args(twin, tracker, calibration_dir: Path) -> list[str]:
         "--robot.tracking.transmission=unicast",
         f"--robot.tracking.command_port={tracker.command_port}",
         f"--robot.tracking.data_port={tracker.data_port}",
+        # The stand-in, the twin and LeRobot's loop share one process (and a loaded machine's CPU),
+        # so frames may come late; Motive's would not (the default 0.1 s is 12 of its frames).
+        "--robot.tracking.stale_after_s=0.5",
         f"--robot.object_body={OBJECT_BODY}",
     ]
 
