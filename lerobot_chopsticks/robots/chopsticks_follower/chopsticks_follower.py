@@ -137,7 +137,7 @@ class ChopsticksFollower(Robot):
         from lerobot_chopsticks.sim.scene import ROBOT_XML
 
         self.kinematics = Kinematics(mjcf=self.config.mjcf or ROBOT_XML)
-        self.bus.connect()
+        self._connect_bus()
         if not self.is_calibrated and calibrate:
             logger.info(f"{self}: the servos' calibration does not match {self.calibration_fpath}")
             self.calibrate()
@@ -152,6 +152,17 @@ class ChopsticksFollower(Robot):
             self.tracker.latest(self.config.object_body)  # an unknown name fails here, listing the known
         self._last_action_at = None
         logger.info(f"{self} connected on {self.config.port}.")
+
+    def _connect_bus(self) -> None:
+        """LeRobot's connect and handshake (one ping per servo), tried a second time after the late
+        replies are dropped: a servo that missed its one ping fails the handshake."""
+        try:
+            self.bus.connect()
+        except RuntimeError as error:  # the handshake's missing or wrong servos
+            logger.warning(f"{self}: {str(error).strip().splitlines()[0]} trying once more")
+            self._drop_late_replies()
+            self.bus.port_handler.closePort()
+            self.bus.connect()
 
     def calibrate(self) -> None:
         from lerobot.motors import MotorCalibration
