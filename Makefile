@@ -1,5 +1,5 @@
 # The two commands of the README. Both set everything up first (scripts/setup.sh).
-.PHONY: setup demo test lint
+.PHONY: setup demo test test-twin lint
 
 setup:
 	./scripts/setup.sh
@@ -15,4 +15,10 @@ lint: setup
 	.venv/bin/ruff format --check .
 
 test: lint
-	MUJOCO_GL=egl .venv/bin/python -m pytest -q -n auto --dist loadfile
+	MUJOCO_GL=egl .venv/bin/python -m pytest -q -n auto --dist loadfile -m "not twin_session"
+
+# Recording sessions on the digital twin through LeRobot's CLIs (docs/ROBOT.md): real-time physics,
+# servo bus and tracker in one process; on a loaded 2-core machine they failed 1 of 2 CI rehearsals
+# (a missed handshake ping, then NaN actions), so they run on their own.
+test-twin: setup
+	MUJOCO_GL=egl .venv/bin/python -m pytest -q -p no:xdist -m twin_session

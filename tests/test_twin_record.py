@@ -7,7 +7,9 @@ from twin.session import session
 
 from lerobot_chopsticks.layout import FPS
 
-pytestmark = pytest.mark.slow  # end-to-end runs, left out of the fast set (README)
+# End-to-end runs, left out of the fast set (README) and of make test: real-time sessions that a
+# loaded machine can starve (make test-twin runs them alone).
+pytestmark = [pytest.mark.slow, pytest.mark.twin_session]
 
 
 @pytest.fixture(autouse=True)
