@@ -158,7 +158,7 @@ def test_teleoperate_runs(tmp_path, monkeypatch):
         f"--teleop.path={scripted_pose_file(tmp_path)}",
         f"--teleop.calibration_dir={tmp_path / 'calibration'}",
         f"--fps={FPS}",
-        "--teleop_time_s=0.2",
+        "--teleop_time_s=1.0",  # >= 5 actions even on a loaded machine (3 came in 0.2 s)
     ]
     run_cli(monkeypatch, lerobot_teleoperate, args)
     assert len(sent) >= 5
@@ -208,7 +208,7 @@ def test_rollout_runs_a_trained_policy_on_the_sim_robot(recorded, tmp_path, monk
         "--strategy.type=base",
         f"--policy.path={policy_dir}",
         f"--fps={FPS}",
-        "--duration=0.2",
+        "--duration=1.0",  # >= 5 actions even on a loaded machine (3 came in 0.2 s)
         "--return_to_initial_position=false",
         "--play_sounds=false",
     ]
