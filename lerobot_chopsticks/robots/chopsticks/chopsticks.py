@@ -21,7 +21,7 @@ from lerobot.lerobot_types import RobotAction, RobotObservation
 from lerobot.robots.robot import Robot
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
-from lerobot_chopsticks.devices import NothingToCalibrate
+from lerobot_chopsticks.devices import NothingToCalibrate, pose_target
 from lerobot_chopsticks.layout import (
     ACTION_NAMES,
     CAMERA,
@@ -148,7 +148,8 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
         if action.get(SCENE_RESET):
             self._reset_scene(self.scene_seed + 1)
             return {}
-        target = self._target_from(action)
+        # The env rejects non-finite values.
+        target = pose_target(self, action, {*self.observation_features, SCENE_RESET})
         for _ in range(self.steps_per_action):
             obs, _, _, _, info = self.env.step(target)
             if info["physics_error"]:
@@ -160,19 +161,6 @@ class ChopsticksRobot(NothingToCalibrate, Robot):
         if self._viewer is not None:
             self._sync_viewer()
         return dict(zip(ACTION_NAMES, target.tolist(), strict=True))
-
-    def _target_from(self, action: RobotAction) -> np.ndarray:
-        # Observed-only values (the object position) are ignored: LeRobot's rollout sends an
-        # observation back as the action to return the robot to its start pose.
-        unknown = set(action) - set(self.observation_features) - {SCENE_RESET}
-        missing = [name for name in ACTION_NAMES if name not in action]
-        if unknown or missing:
-            raise ValueError(
-                f"{self}: action must have the keys {list(ACTION_NAMES)} (optionally {SCENE_RESET!r}, "
-                "and observed values, which are ignored); "
-                f"missing {missing}, unknown {sorted(unknown)}"
-            )
-        return np.array([float(action[name]) for name in ACTION_NAMES])  # the env rejects non-finite values
 
     @check_if_not_connected
     def disconnect(self) -> None:

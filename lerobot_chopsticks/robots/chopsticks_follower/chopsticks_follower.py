@@ -34,6 +34,7 @@ from lerobot.lerobot_types import RobotAction, RobotObservation
 from lerobot.robots.robot import Robot
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
+from lerobot_chopsticks.devices import pose_target
 from lerobot_chopsticks.layout import (
     ACTION_NAMES,
     ARM_JOINTS,
@@ -331,15 +332,7 @@ class ChopsticksFollower(Robot):
         return dict(zip(ACTION_NAMES, target.tolist(), strict=True))
 
     def _target_from(self, action: RobotAction) -> np.ndarray:
-        # Observed-only values (the object position) are ignored, as the simulated robot does.
-        unknown = set(action) - set(STATE_NAMES)
-        missing = [name for name in ACTION_NAMES if name not in action]
-        if unknown or missing:
-            raise ValueError(
-                f"{self}: action must have the keys {list(ACTION_NAMES)} (observed values are ignored); "
-                f"missing {missing}, unknown {sorted(unknown)}"
-            )
-        target = np.array([float(action[name]) for name in ACTION_NAMES])
+        target = pose_target(self, action, self.observation_features)
         if bad := [
             name for name, value in zip(ACTION_NAMES, target, strict=True) if not math.isfinite(value)
         ]:
