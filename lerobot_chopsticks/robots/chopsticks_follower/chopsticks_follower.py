@@ -221,10 +221,10 @@ class ChopsticksFollower(Robot):
         """Torque off (``disable_torque_on_disconnect``) and close the port, whatever the bus's state:
         a servo that does not take the torque-off is logged as an error, not raised, so that the
         port still closes and LeRobot's loop still finalises its dataset."""
-        still_on = []
+        faults, still_on = [], []
         if self.config.disable_torque_on_disconnect:
-            still_on = self._torque_off() if os.path.exists(self.config.port) else list(JOINTS)
-        faults = self._faults() if still_on else []
+            faults, answering = self._faults()
+            still_on = self._torque_off(answering)
         with contextlib.suppress(Exception):  # a vanished port's termios error included
             self.bus.port_handler.closePort()
         self.bus.port_handler.is_open = False
@@ -314,7 +314,6 @@ class ChopsticksFollower(Robot):
         try:
             q = self.angles(self._present_positions())
             q_target, opening, _, _ = self.kinematics.joint_targets(target, q[:6])
-            wanted = np.append(q_target, opening)
             # The arm's step scaled down as a whole (not each joint clipped), so the tip keeps its
             # direction. The opening is not limited: a grasp commands it below the object's width
             # to squeeze, so it stays away from its target (its servo limits the force instead).
@@ -327,7 +326,7 @@ class ChopsticksFollower(Robot):
                 self._check_hardware_errors()
         except Exception as error:
             self._fail("commanding the servos", error)
-        if not np.array_equal(goal, wanted):  # cut: the pose the arm is sent to instead
+        if scale < 1.0:  # cut: the pose the arm is sent to instead
             target = self.kinematics.state(goal[:6], goal[6], np.zeros(3))[POSE]
         return dict(zip(ACTION_NAMES, target.tolist(), strict=True))
 
@@ -353,20 +352,20 @@ class ChopsticksFollower(Robot):
         motor = self.bus.motors[joint]
         return f"servo '{joint}' (id {motor.id}, {motor.model}): {fault}"
 
-    def _faults(self) -> list[str]:
-        """The servos at fault, described: those that give no valid answer to a ping, and those whose
-        Hardware_Error_Status has bits set (a Sync Read shows them; a servo with an error bit answers
-        every Read and Write with an error)."""
+    def _faults(self) -> tuple[list[str], list[str]]:
+        """The servos at fault, described, and the joints whose servo answers: a servo is at fault
+        when it gives no valid answer to a ping, or when its Hardware_Error_Status has bits set (a
+        Sync Read shows them; a servo with an error bit answers every Read and Write with an error)."""
         if not os.path.exists(self.config.port):
-            return [f"the serial port {self.config.port} is gone (unplugged?)"]
+            return [f"the serial port {self.config.port} is gone (unplugged?)"], []
         answering, faults = self._answering()
         try:
             status = self._retried(
                 lambda: self.bus.sync_read("Hardware_Error_Status", answering, normalize=False)
             )
         except Exception:
-            return faults
-        return faults + [self._describe(j, self._error_names(v)) for j, v in status.items() if v]
+            return faults, answering
+        return faults + [self._describe(j, self._error_names(v)) for j, v in status.items() if v], answering
 
     def _answering(self) -> tuple[list[str], list[str]]:
         """The joints whose servo answers a ping (with or without an error bit), and the others described."""
@@ -382,15 +381,19 @@ class ChopsticksFollower(Robot):
             answering.append(joint)
         return answering, faults
 
-    def _torque_off(self) -> list[str]:
-        """Torque off on every servo that takes it; the joints whose servo is still torqued (a servo
-        shut down by its own error has its torque off already, though it answers the write with an
-        error)."""
+    def _torque_off(self, answering: list[str]) -> list[str]:
+        """Torque off on every servo that takes it; the joints whose servo may still be torqued: those
+        not ``answering`` and those that read torque on after it (a servo shut down by its own error
+        has its torque off already, though it answers the write with an error). Every servo is sent
+        the torque-off (one that does not answer may still hear it), unless the port is gone."""
+        if not os.path.exists(self.config.port):
+            return list(JOINTS)
         self.bus.port_handler.is_using = False  # what a failed transaction left, as LeRobot's disconnect does
         for joint in JOINTS:
             with contextlib.suppress(Exception):
                 self._retried(lambda joint=joint: self.bus.write("Torque_Enable", joint, 0))
-        answering = self._answering()[0]
+        if not answering:
+            return list(JOINTS)
         try:
             torque = self._retried(lambda: self.bus.sync_read("Torque_Enable", answering, normalize=False))
         except Exception:
@@ -401,8 +404,8 @@ class ChopsticksFollower(Robot):
         """Torque off (as far as the bus still answers), then raise naming the servos at fault."""
         with contextlib.suppress(Exception):
             self._drop_late_replies()
-        faults = self._faults()
-        still_on = self._torque_off() if os.path.exists(self.config.port) else list(JOINTS)
+        faults, answering = self._faults()
+        still_on = self._torque_off(answering)
         torque = f"torque may still be on for {still_on}" if still_on else "torque is off"
         at_fault = "; ".join(faults) or "no servo reports a fault"
         raise RuntimeError(f"{self}: {doing} failed ({error}); {at_fault}; {torque}") from error
