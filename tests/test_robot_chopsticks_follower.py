@@ -258,3 +258,15 @@ def test_lerobot_setup_motors_gives_factory_fresh_servos_their_ids(tmp_path, mon
         bus = ChopsticksFollower(ChopsticksFollowerConfig(port=twin.port, calibration_dir=tmp_path)).bus
         bus.connect()  # LeRobot's handshake: every servo answers with its model number
         bus.port_handler.closePort()
+
+
+def test_a_non_finite_action_moves_nothing_and_says_when_the_object_is_not_tracked(robot, twin):
+    observation = robot.get_observation()
+    goals = [twin.servo(j).get("Goal_Position") for j in JOINTS]
+    action = {**pose_of(observation), "tip_x.pos": float("nan")}
+    with pytest.raises(ValueError, match=r"non-finite values in \['tip_x.pos'\]; nothing moved$"):
+        robot.send_action(action)
+    robot._object_lost = True  # as after get_observation found the tracked body stale
+    with pytest.raises(ValueError, match=r"nothing moved \(the object 'object' is not tracked"):
+        robot.send_action(action)
+    assert [twin.servo(j).get("Goal_Position") for j in JOINTS] == goals

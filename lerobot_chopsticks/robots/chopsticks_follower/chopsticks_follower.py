@@ -335,7 +335,13 @@ class ChopsticksFollower(Robot):
         if bad := [
             name for name, value in zip(ACTION_NAMES, target, strict=True) if not math.isfinite(value)
         ]:
-            raise ValueError(f"{self}: action has non-finite values in {bad}; nothing moved")
+            why = (
+                f" (the object '{self.config.object_body}' is not tracked: a policy given its NaN "
+                "position answers NaN)"
+                if self._object_lost
+                else ""
+            )
+            raise ValueError(f"{self}: action has non-finite values in {bad}; nothing moved{why}")
         return target
 
     # ----------------------------------------------------------------------------- faults
