@@ -76,6 +76,32 @@ def test_an_env_that_cannot_start_stops_collection(tmp_path, capsys):
     assert not root.exists()
 
 
+def collect_workers() -> list:
+    import multiprocessing
+
+    from lerobot_chopsticks.data.collect import WORKER_NAME
+
+    return [p for p in multiprocessing.active_children() if p.name == WORKER_NAME]
+
+
+def test_a_worker_that_dies_stops_the_results_with_its_exit_code_and_closing_stops_the_others():
+    from lerobot_chopsticks.data.collect import CollectEnvConfig, SimulationError, simulate
+
+    results = simulate(range(20), 2, CollectEnvConfig(task="ball14", episode_length=30).gym_kwargs)
+    assert next(results).outcome == "timeout"
+    first, second = collect_workers()
+    first.kill()
+    with pytest.raises(SimulationError, match=r"a simulation worker died \(exit code -9\)"):
+        for _ in results:
+            pass
+    assert second.exitcode is not None and not collect_workers()
+
+    results = simulate(range(20), 2, CollectEnvConfig(task="ball14", episode_length=30).gym_kwargs)
+    next(results)
+    results.close()  # what collection does once it has its episodes
+    assert not collect_workers()
+
+
 def test_video_adds_the_camera_stream_through_lerobots_encoder(tmp_path, monkeypatch):
     monkeypatch.setenv("MUJOCO_GL", "egl")
     root = tmp_path / "ds"

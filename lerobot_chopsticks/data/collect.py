@@ -14,6 +14,7 @@ and the opening (rad), while the dataset records the expert's clean action as th
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
@@ -85,18 +86,18 @@ class EpisodeResult:
     message: str = ""  # for "error": the exception the episode raised
 
 
-class EnvSetupError(RuntimeError):
-    """A worker could not build its env: every episode would fail, so collection stops."""
+WORKER_NAME = "chopsticks-collect"  # of each worker process, for ps and tests
 
 
-_worker: tuple | None = None  # (env, expert, video, dart) of this worker process
-_worker_error: str | None = None
+class SimulationError(RuntimeError):
+    """The workers cannot go on (an env that could not start, a worker that died): collection stops."""
 
 
-def _init_worker(gym_kwargs: dict, video: bool, dart: tuple[float, float] | None = None) -> None:
-    # An exception here would make multiprocessing respawn the worker forever; run_episode reports it.
-    global _worker, _worker_error
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's: it stops the pool
+def _serve(conn, gym_kwargs: dict, video: bool, dart: tuple[float, float] | None) -> None:
+    """A worker process: answers each seed received on ``conn`` with its ``EpisodeResult`` (a
+    crashing episode is dropped and reported, not fatal), or with a ``SimulationError`` when the
+    env could not be built; returns when the main process closes ``conn``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's: it stops the workers
     try:
         if video:
             os.environ.setdefault("MUJOCO_GL", "egl")
@@ -104,20 +105,20 @@ def _init_worker(gym_kwargs: dict, video: bool, dart: tuple[float, float] | None
         from lerobot_chopsticks.sim.expert import ScriptedExpert
 
         env = ChopsticksEnv(**gym_kwargs)
-        _worker = (env, ScriptedExpert(env.task), video, dart)
+        expert = ScriptedExpert(env.task)
+        setup_error = None
     except Exception as err:
-        _worker_error = f"{type(err).__name__}: {err}"
-
-
-def run_episode(seed: int) -> EpisodeResult:
-    """One scripted-expert episode in this worker's env; the trajectory only if it succeeded."""
-    if _worker_error is not None:
-        raise EnvSetupError(f"the simulation could not start: {_worker_error}")
-    try:
-        env, expert, video, dart = _worker
-        return _episode(env, expert, video, seed, dart)
-    except Exception as err:  # a crashing episode is dropped and reported, not fatal
-        return EpisodeResult(seed, "error", message=f"{type(err).__name__}: {err}")
+        setup_error = SimulationError(f"the simulation could not start: {type(err).__name__}: {err}")
+    while True:
+        try:
+            seed = conn.recv()
+        except EOFError:
+            return
+        try:
+            reply = setup_error or _episode(env, expert, video, seed, dart)
+        except Exception as err:
+            reply = EpisodeResult(seed, "error", message=f"{type(err).__name__}: {err}")
+        conn.send(reply)
 
 
 def _episode(env, expert, video: bool, seed: int, dart: tuple[float, float] | None = None) -> EpisodeResult:
@@ -171,10 +172,12 @@ def simulate(
     video: bool = False,
     dart: tuple[float, float] | None = None,
 ) -> Iterator[EpisodeResult]:
-    """Results of ``run_episode`` for ``seeds``, in seed order, from ``workers`` processes.
+    """The ``EpisodeResult`` of each of ``seeds``, in seed order, from ``workers`` processes.
 
-    At most 2 episodes per worker are in flight, so the workers never run far ahead of the
-    consumer; closing the iterator terminates them.
+    Each worker has a pipe of its own and at most 2 seeds in flight, so the workers never run far
+    ahead of the consumer, and stopping one (closing the iterator kills them all) cannot leave a
+    lock held that another process waits on, as ``multiprocessing.Pool.terminate`` can. A worker
+    that dies is an error naming its exit code.
     """
     import multiprocessing
 
@@ -182,15 +185,44 @@ def simulate(
     # LeRobot and torch) once; the sim itself is imported per worker, after MUJOCO_GL is set.
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload([__name__])
-    with context.Pool(workers, initializer=_init_worker, initargs=(gym_kwargs, video, dart)) as pool:
-        pending: deque = deque()
-        seed_iter = iter(seeds)
-        while True:
-            while len(pending) < 2 * workers and (seed := next(seed_iter, None)) is not None:
-                pending.append(pool.apply_async(run_episode, (seed,)))
-            if not pending:
-                return
-            yield pending.popleft().get()
+    seed_iter = iter(seeds)
+    pending: deque = deque()  # (process, connection) of each seed in flight, in seed order
+    processes = []
+    try:
+        for _ in range(workers):
+            conn, child_conn = context.Pipe()
+            process = context.Process(
+                target=_serve, args=(child_conn, gym_kwargs, video, dart), name=WORKER_NAME, daemon=True
+            )
+            process.start()
+            child_conn.close()  # the worker's end: its death is then EOF here
+            processes.append((process, conn))
+        for worker in processes * 2:
+            _submit(worker, seed_iter, pending)
+        while pending:
+            process, conn = worker = pending.popleft()
+            try:
+                reply = conn.recv()
+            except (EOFError, OSError):  # the worker's end closed, or it died with a seed unread
+                process.join(timeout=5)
+                raise SimulationError(f"a simulation worker died (exit code {process.exitcode})") from None
+            if isinstance(reply, Exception):
+                raise reply
+            yield reply
+            _submit(worker, seed_iter, pending)
+    finally:
+        for process, conn in processes:
+            process.kill()
+            conn.close()
+        for process, _ in processes:
+            process.join()
+
+
+def _submit(worker: tuple, seed_iter: Iterator[int], pending: deque) -> None:
+    if (seed := next(seed_iter, None)) is not None:
+        with contextlib.suppress(OSError):  # a dead worker: receiving its reply says so
+            worker[1].send(seed)
+        pending.append(worker)
 
 
 def successful_trajectories(
@@ -344,7 +376,7 @@ def _collect_locked(
         )
     except IncompleteDatasetError as err:
         summary, error = err.summary, f"{max_attempts} attempts: {err}"
-    except (ValueError, EnvSetupError) as err:
+    except (ValueError, SimulationError) as err:
         error = str(err)
     except OSError as err:
         error = output_error(root, err)
