@@ -185,6 +185,7 @@ def simulate(
     # LeRobot and torch) once; the sim itself is imported per worker, after MUJOCO_GL is set.
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload([__name__])
+    _start_fork_server()
     seed_iter = iter(seeds)
     pending: deque = deque()  # (process, connection) of each seed in flight, in seed order
     processes = []
@@ -216,6 +217,22 @@ def simulate(
             conn.close()
         for process, _ in processes:
             process.join()
+
+
+def _start_fork_server() -> None:
+    """Start the fork server with SIGINT ignored, which it and so every worker inherit: a Ctrl-C
+    in the seconds while it imports LeRobot is the main process's alone, without a traceback."""
+    import multiprocessing.forkserver
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():  # signal handlers are the main thread's
+        multiprocessing.forkserver.ensure_running()
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        multiprocessing.forkserver.ensure_running()
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _submit(worker: tuple, seed_iter: Iterator[int], pending: deque) -> None:
