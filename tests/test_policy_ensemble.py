@@ -77,6 +77,36 @@ def test_switches_to_knn_exactly_at_alpha(trained, dataset):
         policy.config.alpha = None
 
 
+def test_the_disagreement_switch_follows_knn_where_the_targets_are_apart_whatever_the_distance(
+    trained, dataset
+):
+    policy, pre, _ = trained
+    policy.prepare()
+    states = torch.cat([pre({OBS_STATE: s})[OBS_STATE] for s in noisy_states(dataset)])
+    history = states[:, None].expand(len(states), policy.config.knn.n_history, 11)
+    dist, rows = policy.index.query(pose_features(history.numpy(), policy.config.knn), policy.config.knn.k)
+    knn_action, bc_action = policy.index.vote(dist, rows), policy.network(states).detach()
+    apart = (knn_action[:, :3] - bc_action[:, :3]).norm(dim=-1).numpy()
+    far = dist.mean(-1) >= policy.alpha
+    threshold = float(np.median(apart))  # half the states each way
+    try:
+        policy.config.disagreement_m = threshold
+        for switch, expected in (
+            ("distance", far),
+            ("disagreement", apart >= threshold),
+            ("either", far | (apart >= threshold)),
+        ):
+            policy.config.switch = switch
+            action, used = policy.act(history)
+            np.testing.assert_array_equal(used, expected)
+            assert torch.equal(
+                action, torch.where(torch.from_numpy(expected[:, None]), knn_action, bc_action)
+            )
+        assert 0 < (apart >= threshold).sum() < len(states) and (far != (apart >= threshold)).any()
+    finally:
+        policy.config.switch, policy.config.disagreement_m = "distance", 0.003
+
+
 def test_alpha_is_calibrated_on_held_out_episodes_and_saved(trained, tmp_path):
     policy, pre, post = trained
     policy.prepare()
@@ -188,6 +218,8 @@ def test_from_agents_needs_a_config_that_describes_both_agents():
         ({"alpha_quantile": 1.5}, r"^alpha_quantile must be in \(0, 1\], got 1\.5$"),
         ({"alpha_holdout_fraction": 0.0}, r"^alpha_holdout_fraction must be in \(0, 1\), got 0\.0$"),
         ({"alpha_holdout_fraction": 1.0}, r"^alpha_holdout_fraction must be in \(0, 1\), got 1\.0$"),
+        ({"switch": "vote"}, r"^switch must be one of distance, disagreement, either, got 'vote'$"),
+        ({"disagreement_m": 0.0}, r"^disagreement_m must be > 0, got 0\.0$"),
     ],
 )
 def test_config_settings_are_checked(settings, message):

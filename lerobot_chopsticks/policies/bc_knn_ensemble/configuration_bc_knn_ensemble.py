@@ -9,6 +9,8 @@ from lerobot.configs import PreTrainedConfig
 from lerobot_chopsticks.policies.common.settings import BCSettings, KnnSettings
 from lerobot_chopsticks.policies.config_base import FramePolicyConfig
 
+SWITCHES = ("distance", "disagreement", "either")  # BCKnnEnsembleConfig.switch
+
 
 @dataclass
 class EnsembleBCSettings(BCSettings):
@@ -35,6 +37,11 @@ class BCKnnEnsembleConfig(FramePolicyConfig):
     random ``alpha_holdout_fraction`` of the indexed episodes, queried against the other episodes;
     the value is saved in the checkpoint. A number fixes ``alpha`` (also at eval time, e.g.
     ``--policy.alpha=0.2``). Defaults are the paper's agent: object frame, BC with noise.
+
+    ``switch`` picks the rule (issue #29): ``distance`` is the paper's above; ``disagreement``
+    follows the k-NN iff its target position and the BC's are ``disagreement_m`` or more apart,
+    which can fire inside the data, where the distance cannot; ``either`` follows the k-NN when
+    either rule says so.
     """
 
     frame: str = "object"
@@ -45,6 +52,8 @@ class BCKnnEnsembleConfig(FramePolicyConfig):
     alpha: float | None = None
     alpha_quantile: float = 0.95
     alpha_holdout_fraction: float = 0.1
+    switch: str = "distance"
+    disagreement_m: float = 0.003
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -56,3 +65,7 @@ class BCKnnEnsembleConfig(FramePolicyConfig):
             raise ValueError(f"alpha_quantile must be in (0, 1], got {self.alpha_quantile}")
         if not 0.0 < self.alpha_holdout_fraction < 1.0:
             raise ValueError(f"alpha_holdout_fraction must be in (0, 1), got {self.alpha_holdout_fraction}")
+        if self.switch not in SWITCHES:
+            raise ValueError(f"switch must be one of {', '.join(SWITCHES)}, got {self.switch!r}")
+        if not self.disagreement_m > 0:
+            raise ValueError(f"disagreement_m must be > 0, got {self.disagreement_m}")

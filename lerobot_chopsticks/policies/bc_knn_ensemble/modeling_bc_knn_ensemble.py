@@ -25,6 +25,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
+from lerobot_chopsticks.layout import POS
 from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble import BCKnnEnsembleConfig
 from lerobot_chopsticks.policies.common.bc import BCNetwork, bc_loss, noise_scales
 from lerobot_chopsticks.policies.common.checkpoint import CheckedLoad
@@ -44,7 +45,8 @@ CALIBRATION_QUERIES = 5000  # held-out frames whose neighbour distances calibrat
 
 
 class BCKnnEnsemblePolicy(CheckedLoad, PreTrainedPolicy):
-    """BC where the state is close to the demonstrations, k-NN where it has drifted away."""
+    """BC where the state is close to the demonstrations, k-NN where it has drifted away (or,
+    with ``config.switch``, where the two parts disagree)."""
 
     config_class = BCKnnEnsembleConfig
     name = "bc_knn_ensemble"
@@ -132,10 +134,13 @@ class BCKnnEnsemblePolicy(CheckedLoad, PreTrainedPolicy):
         dist, rows = self.index.query(
             pose_features(history.cpu().numpy(), self.config.knn), self.config.knn.k
         )
-        use_knn = dist.mean(-1) >= self.alpha
-        bc_action = self.network(history[:, -1])
+        bc_action, knn_action = self.network(history[:, -1]), self.index.vote(dist, rows)
+        far = dist.mean(-1) >= self.alpha
+        gap = (bc_action[:, POS] - knn_action[:, POS]).detach().norm(dim=-1).cpu().numpy()
+        apart = gap >= self.config.disagreement_m
+        use_knn = {"distance": far, "disagreement": apart, "either": far | apart}[self.config.switch]
         mask = torch.from_numpy(use_knn[:, None]).to(history.device)
-        return torch.where(mask, self.index.vote(dist, rows), bc_action), use_knn
+        return torch.where(mask, knn_action, bc_action), use_knn
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
         """The BC loss (with noise in training mode); in training mode it also indexes the batch.

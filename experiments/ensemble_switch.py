@@ -1,0 +1,173 @@
+"""Ensemble switch rules compared on validation placements, training seeds as the unit (issue #29, item 2).
+
+The paper's switch (the distance to the demonstrations) cannot see the cube's failure: BC fails
+inside the data, and the ensemble follows the k-NN on 0.3-0.4 % of the steps. This assembles, for
+each BC+ObjC+Noise agent of ``--seeds`` (trained first, as ``reproduce`` trains the row, if the run
+lacks it) and the run's k-NN+ObjC, one ensemble per rule of ``--variants`` (``distance``, or
+``disagreement:M`` / ``either:M`` with ``disagreement_m`` = M metres; ``BCKnnEnsembleConfig.switch``)
+and rolls each out on ``--episodes`` validation placements (uniform random, env seeds 200 000, ...,
+never the grid), beside its two parts alone.
+
+    OMP_NUM_THREADS=1 python experiments/ensemble_switch.py --run outputs/full --objects cube \
+        --seeds 1000 1001 1002 1003 1004 --variants distance disagreement:0.003 either:0.003
+
+Writes ``<run>/switch/<variant>/<object>/s<seed>/`` (the checkpoint and ``validation.json``;
+skipped when there: resumable) and ``<run>/switch/summary_<objects>.json``: per variant and object
+each agent's count, the pooled rate with its Wilson interval, and against the paper's rule the
+agents it beats and loses to and the exact McNemar p over the paired trials.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from agent_seeds import read_or_write, validation_record
+from scipy.stats import binomtest
+
+from lerobot_chopsticks.reproduce.pipeline import (
+    CONFIGS_DIR,
+    SCALES,
+    pretrained_path,
+    run_training,
+    save_ensemble,
+    train_args,
+)
+from lerobot_chopsticks.reproduce.report import wilson
+from lerobot_chopsticks.reproduce.rows import ENSEMBLE_KNN, ROWS
+
+BC = ROWS["ensemble"].parts[0]  # bc_objc_noise
+PARTS = ("bc", "knn")  # the ensemble's parts alone, as variants of the summary
+
+
+def scale_of(run: Path):
+    return SCALES[json.loads((run / "scale.json").read_text())["scale"]]
+
+
+def bc_checkpoint(run: Path, obj: str, seed: int) -> Path:
+    """The run's BC+ObjC+Noise agent of ``seed``, trained first if the run lacks it."""
+    checkpoint = pretrained_path(run, BC, obj, seed)
+    if not checkpoint.is_dir():
+        args = train_args(run, BC, obj, scale_of(run), CONFIGS_DIR, seed)
+        run_training(args, run / "logs" / f"train_{BC}_{obj}_seed{seed}.log", checkpoint)
+    return checkpoint
+
+
+def variant_config(variant: str, target: Path) -> Path:
+    """``configs/ensemble.json`` with the variant's switch, written into ``target``."""
+    switch, _, metres = variant.partition(":")
+    config = json.loads((CONFIGS_DIR / "ensemble.json").read_text())
+    config["policy"]["switch"] = switch
+    if metres:
+        config["policy"]["disagreement_m"] = float(metres)
+    target.mkdir(parents=True, exist_ok=True)
+    path = target / "ensemble.json"
+    path.write_text(json.dumps(config, indent=1))
+    return path
+
+
+def validate(run: Path, variant: str, obj: str, seed: int, episodes: int) -> dict:
+    out = run / "switch" / variant / obj / f"s{seed}"
+
+    def compute() -> dict:
+        if variant == "knn":
+            checkpoint = pretrained_path(run, ENSEMBLE_KNN, obj)
+        elif variant == "bc":
+            checkpoint = bc_checkpoint(run, obj, seed)
+        else:
+            checkpoint = out / "pretrained_model"
+            if not checkpoint.is_dir():
+                config = variant_config(variant, out)
+                bc = bc_checkpoint(run, obj, seed)
+                save_ensemble(
+                    config, bc, pretrained_path(run, ENSEMBLE_KNN, obj), checkpoint, out / "assemble.log"
+                )
+        return {
+            "variant": variant,
+            "seed": seed,
+            **validation_record(obj, checkpoint, episodes, scale_of(run).episode_length),
+        }
+
+    return read_or_write(out / f"validation_{episodes}.json", compute)
+
+
+def compare(records: list[dict], baseline: list[dict]) -> dict:
+    """``records`` against the paper's rule's, agent by agent (same seeds) and trial by trial."""
+    wins = sum(sum(r["successes"]) > sum(b["successes"]) for r, b in zip(records, baseline, strict=True))
+    losses = sum(sum(r["successes"]) < sum(b["successes"]) for r, b in zip(records, baseline, strict=True))
+    pairs = [
+        (x, y)
+        for r, b in zip(records, baseline, strict=True)
+        for x, y in zip(r["successes"], b["successes"], strict=True)
+    ]
+    only_this, only_paper = sum(x and not y for x, y in pairs), sum(y and not x for x, y in pairs)
+    p = binomtest(only_this, only_this + only_paper).pvalue if only_this + only_paper else 1.0
+    return {
+        "agents_better_same_worse": [wins, len(records) - wins - losses, losses],
+        "trials_only_this_only_paper": [only_this, only_paper],
+        "mcnemar_p": round(float(p), 4),
+    }
+
+
+def summarise(run: Path, variants: list[str], objects: list[str], seeds: list[int], episodes: int) -> dict:
+    summary = {}
+    for obj in objects:
+        per_variant = {
+            v: [validate(run, v, obj, s, episodes) for s in ([seeds[0]] if v == "knn" else seeds)]
+            for v in variants
+        }
+        rows = {}
+        for variant, records in per_variant.items():
+            k = sum(sum(r["successes"]) for r in records)
+            n = sum(len(r["successes"]) for r in records)
+            row = {
+                "per_agent": [sum(r["successes"]) for r in records],
+                "pooled": f"{k}/{n}",
+                "rate": round(100 * k / n, 1),
+                "ci95": wilson(k, n),
+            }
+            if "knn_share" in records[0]:
+                shares = [s for r in records for s in r["knn_share"]]
+                row["knn_share_mean"] = round(sum(shares) / len(shares), 4)
+            if variant not in (*PARTS, "distance") and "distance" in per_variant:
+                row["against_distance"] = compare(records, per_variant["distance"])
+            rows[variant] = row
+        summary[obj] = rows
+    return summary
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--run", type=Path, required=True)
+    parser.add_argument("--objects", nargs="+", default=["cube"])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1000, 1001, 1002, 1003, 1004])
+    parser.add_argument(
+        "--variants", nargs="+", default=["bc", "knn", "distance", "disagreement:0.003", "either:0.003"]
+    )
+    parser.add_argument("--episodes", type=int, default=25)
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+
+    # The BCs first (a variant's ensemble needs its seed's), then every rollout, in parallel.
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(args.workers, mp_context=context) as pool:
+        for obj in args.objects:
+            list(pool.map(bc_checkpoint, [args.run] * len(args.seeds), [obj] * len(args.seeds), args.seeds))
+        jobs = [
+            (args.run, v, obj, s, args.episodes)
+            for obj in args.objects
+            for v in args.variants
+            for s in ([args.seeds[0]] if v == "knn" else args.seeds)
+        ]
+        list(pool.map(validate, *zip(*jobs, strict=True)))
+    summary = summarise(args.run, args.variants, args.objects, args.seeds, args.episodes)
+    path = args.run / "switch" / f"summary_{'_'.join(args.objects)}.json"
+    path.write_text(json.dumps(summary, indent=1))
+    print(json.dumps(summary, indent=1))
+
+
+if __name__ == "__main__":
+    main()
