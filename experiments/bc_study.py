@@ -92,6 +92,11 @@ def main() -> None:
     p.add_argument(
         "--demo-share", type=float, default=None, help="dagger: share of each batch from the demonstrations"
     )
+    p.add_argument(
+        "--history",
+        default="",
+        help="rollouts: lags in steps, e.g. 5,15: the network also sees the state's change over each (HistoryBC)",
+    )
     p.add_argument("--no-model-error", action="store_true")
     p.add_argument("--residual", action="store_true", help="BCSettings.residual_pose")
     p.add_argument("--opening-eta", type=float, default=None, help="BCSettings.opening_noise_eta")
@@ -151,6 +156,9 @@ def main() -> None:
             )
         )
         return
+    history = tuple(int(lag) for lag in args.history.split(",")) if args.history else ()
+    if history and (args.mode != "rollouts" or args.load or args.save):
+        raise SystemExit("--history: mode rollouts only, without --load and --save")
     demos = load_demos(args.data, args.demos)
     n_eps = len(np.unique(demos.episode))
     t0 = time.time()
@@ -177,6 +185,8 @@ def main() -> None:
             grad_clip=args.grad_clip,
             epoch_sampling=args.epoch_sampling,
             phases=phases,
+            history=history,
+            episode=demos.episode,
         )
 
     if args.mode == "open-loop":

@@ -40,6 +40,8 @@ def train(
     epoch_sampling: bool = False,
     phases: np.ndarray | None = None,
     ema: float | None = None,
+    history: tuple[int, ...] = (),
+    episode: np.ndarray | None = None,
 ) -> BCNetwork:
     """The project's BC network trained on (states, actions) with its own loss and noise.
 
@@ -48,12 +50,20 @@ def train(
 
     Batches are drawn with replacement, or with ``epoch_sampling`` as lerobot-train's
     EpisodeAwareSampler does: a new permutation each epoch, its last short batch kept. With
-    ``phases`` (index into ``PHASES`` per frame) the network is a :class:`PhaseBC` given them.
+    ``phases`` (index into ``PHASES`` per frame) the network is a :class:`PhaseBC` given them;
+    with ``history`` (lags in steps, and ``episode``, the episode of each frame) a :class:`HistoryBC`.
     """
     torch.manual_seed(seed)
     s, a = to_frame(states, actions, frame)
-    net = (BCNetwork if phases is None else PhaseBC)(settings.hidden_dims, settings.residual_pose)
-    ph = None if phases is None else torch.as_tensor(phases)
+    if history:
+        net = HistoryBC(settings.hidden_dims, settings.residual_pose, history)
+        deltas = torch.as_tensor(state_deltas(states, episode, history), dtype=torch.float32)
+        net.delta_std.copy_(deltas.std(0).clamp(min=1e-6))
+    else:
+        net = (BCNetwork if phases is None else PhaseBC)(settings.hidden_dims, settings.residual_pose)
+    # What the network sees beside the state: the phases, or the deltas (clean: the noise shifts
+    # the whole recent path).
+    extra = deltas if history else None if phases is None else torch.as_tensor(phases)
     std, mean = s.std(0), s.mean(0)
     net.set_state_stats({"mean": mean.numpy(), "std": std.numpy()})
     dims = noise_scales(settings)
@@ -76,7 +86,7 @@ def train(
         state = s[idx]
         if settings.noise_eta > 0:
             state, _ = inject_state_noise(state, sigma_hat, settings.noise_eta, settings.noise_fraction, dims)
-        out = net(state) if ph is None else net(state, ph[idx])
+        out = net(state) if extra is None else net(state, extra[idx])
         return pose_loss(
             out, a[idx], settings.position_weight, settings.rotation_weight, settings.opening_weight
         )[0]
@@ -108,6 +118,54 @@ class PhaseBC(BCNetwork):
         return self.pose_from_output(state, self.mlp(x))
 
 
+def state_deltas(states: np.ndarray, episode: np.ndarray, lags: tuple[int, ...]) -> np.ndarray:
+    """(N, len(lags), 11): each frame's state minus its episode's state ``lag`` frames earlier (the
+    first frame's when the episode is younger), robot frame: its positions' differences are the
+    object frame's too."""
+    if not (np.diff(episode) >= 0).all():
+        raise ValueError("the frames must be sorted by episode")
+    index, start = np.arange(len(states)), np.searchsorted(episode, episode)
+    return np.stack([states - states[np.maximum(index - lag, start)] for lag in lags], axis=1)
+
+
+class HistoryBC(BCNetwork):
+    """BC given, beside the 11-D state, how the state changed over the last ``lags`` steps (each
+    difference standardised): a memory of the recent motion, e.g. whether the sticks still close."""
+
+    def __init__(self, hidden_dims: list[int], residual_pose: bool, lags: tuple[int, ...]):
+        super().__init__(hidden_dims, residual_pose)
+        self.lags = tuple(lags)
+        self.mlp = build_mlp(STATE_DIM * (1 + len(self.lags)), ACTION_DIM, hidden_dims)
+        self.register_buffer("delta_std", torch.ones(len(self.lags), STATE_DIM))
+
+    def forward(self, state: Tensor, deltas: Tensor) -> Tensor:
+        x = torch.cat([self.normalise(state), (deltas / self.delta_std).flatten(1)], -1)
+        return self.pose_from_output(state, self.mlp(x))
+
+
+class HistoryLearner:
+    """A trained :class:`HistoryBC` as a robot-frame policy of one episode at a time; ``reset``
+    between episodes (the first state stands in for the states before it)."""
+
+    def __init__(self, net: HistoryBC, frame: str):
+        self.net, self.frame = net, frame
+        self.reset()
+
+    def reset(self) -> None:
+        self.past: list[np.ndarray] = []
+
+    def __call__(self, states: np.ndarray) -> np.ndarray:
+        state = np.asarray(states, dtype=np.float64).reshape(STATE_DIM)
+        self.past.append(state)
+        deltas = np.stack([state - self.past[max(len(self.past) - 1 - lag, 0)] for lag in self.net.lags])
+        with torch.no_grad():
+            s, _ = to_frame(state[None], None, self.frame)
+            out = self.net(s, torch.as_tensor(deltas[None], dtype=torch.float32))
+            out = from_frame(out, state[None], self.frame)
+        self.past = self.past[-max(self.net.lags) - 1 :]
+        return out.numpy().astype(np.float64)
+
+
 class Learner:
     """A trained network as a robot-frame policy: state (11,) -> action (8,)."""
 
@@ -126,8 +184,13 @@ class MeanLearner:
     """Several learners as one policy: the mean of their actions, its quaternion renormalised
     (``rollouts --members N``: tells the members' shared error from each one's own)."""
 
-    def __init__(self, learners: list[Learner]):
+    def __init__(self, learners: list[Learner | HistoryLearner]):
         self.learners = learners
+
+    def reset(self) -> None:
+        for learner in self.learners:
+            if isinstance(learner, HistoryLearner):
+                learner.reset()
 
     def __call__(self, states: np.ndarray) -> np.ndarray:
         out = np.mean([learner(states) for learner in self.learners], axis=0)
@@ -135,8 +198,8 @@ class MeanLearner:
         return out
 
 
-def as_policy(nets: list[BCNetwork], frame: str) -> Learner | MeanLearner:
-    learners = [Learner(net, frame) for net in nets]
+def as_policy(nets: list[BCNetwork], frame: str) -> Learner | HistoryLearner | MeanLearner:
+    learners = [(HistoryLearner if isinstance(net, HistoryBC) else Learner)(net, frame) for net in nets]
     return learners[0] if len(learners) == 1 else MeanLearner(learners)
 
 

@@ -36,6 +36,8 @@ def rollout(
     the labeller drives) with DAgger's labeller (``make_labeller``, styled by ``seed``) labelling
     every visited state."""
     expert = make_labeller(task, labeller, seed)
+    if hasattr(policy, "reset"):  # a policy with memory
+        policy.reset()
     obs, _ = env.reset(seed=seed)
     states, labels, phases = [], [], []
     done, info, n = False, {}, 0
