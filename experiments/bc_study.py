@@ -97,6 +97,9 @@ def main() -> None:
         default="",
         help="rollouts: lags in steps, e.g. 5,15: the network also sees the state's change over each (HistoryBC)",
     )
+    p.add_argument(
+        "--history-noise", action="store_true", help="rollouts --history: noise each past state too"
+    )
     p.add_argument("--no-model-error", action="store_true")
     p.add_argument("--residual", action="store_true", help="BCSettings.residual_pose")
     p.add_argument("--opening-eta", type=float, default=None, help="BCSettings.opening_noise_eta")
@@ -187,6 +190,7 @@ def main() -> None:
             phases=phases,
             history=history,
             episode=demos.episode,
+            history_noise=args.history_noise,
         )
 
     if args.mode == "open-loop":

@@ -11,8 +11,12 @@ never the grid), beside its two parts alone.
     OMP_NUM_THREADS=1 python experiments/ensemble_switch.py --run outputs/full --objects cube \
         --seeds 1000 1001 1002 1003 1004 --variants distance disagreement:0.003 either:0.003
 
-Writes ``<run>/switch/<variant>/<object>/s<seed>/`` (the checkpoint and ``validation.json``;
-skipped when there: resumable) and ``<run>/switch/summary_<objects>.json``: per variant and object
+With ``--grid`` the same agents play the Table I grid's first pass (25 trials) instead: the test
+set, for the rule chosen on validation and its parts.
+
+Writes ``<run>/switch/<variant>/<object>/s<seed>/`` (the checkpoint, ``validation_<episodes>.json``
+or ``grid.json``; skipped when there: resumable) and
+``<run>/switch/summary_<validation_<episodes> or grid>_<objects>.json``: per variant and object
 each agent's count, the pooled rate with its Wilson interval, and against the paper's rule the
 agents it beats and loses to and the exact McNemar p over the paired trials.
 """
@@ -28,6 +32,7 @@ from pathlib import Path
 from agent_seeds import read_or_write, validation_record
 from scipy.stats import binomtest
 
+from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS, evaluate_policy
 from lerobot_chopsticks.reproduce.pipeline import (
     CONFIGS_DIR,
     SCALES,
@@ -69,29 +74,39 @@ def variant_config(variant: str, target: Path) -> Path:
     return path
 
 
-def validate(run: Path, variant: str, obj: str, seed: int, episodes: int) -> dict:
+def validate(run: Path, variant: str, obj: str, seed: int, episodes: int, grid: bool = False) -> dict:
+    """The variant's agent of ``seed`` on ``episodes`` validation placements, or with ``grid`` on the
+    Table I grid's first pass (the test set: once the rule is chosen)."""
     out = run / "switch" / variant / obj / f"s{seed}"
 
     def compute() -> dict:
-        if variant == "knn":
-            checkpoint = pretrained_path(run, ENSEMBLE_KNN, obj)
-        elif variant == "bc":
-            checkpoint = bc_checkpoint(run, obj, seed)
-        else:
-            checkpoint = out / "pretrained_model"
-            if not checkpoint.is_dir():
-                config = variant_config(variant, out)
-                bc = bc_checkpoint(run, obj, seed)
-                save_ensemble(
-                    config, bc, pretrained_path(run, ENSEMBLE_KNN, obj), checkpoint, out / "assemble.log"
-                )
-        return {
-            "variant": variant,
-            "seed": seed,
-            **validation_record(obj, checkpoint, episodes, scale_of(run).episode_length),
-        }
+        checkpoint = agent(run, variant, obj, seed, out)
+        if grid:
+            result = evaluate_policy(obj, checkpoint, GRID_TRIALS, scale_of(run).episode_length)
+            return {
+                "variant": variant,
+                "seed": seed,
+                "successes": result.successes,
+                "env_seeds": result.seeds,
+            }
+        record = validation_record(obj, checkpoint, episodes, scale_of(run).episode_length)
+        return {"variant": variant, "seed": seed, **record}
 
-    return read_or_write(out / f"validation_{episodes}.json", compute)
+    return read_or_write(out / ("grid.json" if grid else f"validation_{episodes}.json"), compute)
+
+
+def agent(run: Path, variant: str, obj: str, seed: int, out: Path) -> Path:
+    """The checkpoint of the variant's agent of ``seed``: a part alone, or the ensemble assembled."""
+    if variant == "knn":
+        return pretrained_path(run, ENSEMBLE_KNN, obj)
+    if variant == "bc":
+        return bc_checkpoint(run, obj, seed)
+    checkpoint = out / "pretrained_model"
+    if not checkpoint.is_dir():
+        config = variant_config(variant, out)
+        bc = bc_checkpoint(run, obj, seed)
+        save_ensemble(config, bc, pretrained_path(run, ENSEMBLE_KNN, obj), checkpoint, out / "assemble.log")
+    return checkpoint
 
 
 def compare(records: list[dict], baseline: list[dict]) -> dict:
@@ -112,11 +127,13 @@ def compare(records: list[dict], baseline: list[dict]) -> dict:
     }
 
 
-def summarise(run: Path, variants: list[str], objects: list[str], seeds: list[int], episodes: int) -> dict:
+def summarise(
+    run: Path, variants: list[str], objects: list[str], seeds: list[int], episodes: int, grid: bool
+) -> dict:
     summary = {}
     for obj in objects:
         per_variant = {
-            v: [validate(run, v, obj, s, episodes) for s in ([seeds[0]] if v == "knn" else seeds)]
+            v: [validate(run, v, obj, s, episodes, grid) for s in ([seeds[0]] if v == "knn" else seeds)]
             for v in variants
         }
         rows = {}
@@ -149,6 +166,7 @@ def main() -> None:
     )
     parser.add_argument("--episodes", type=int, default=25)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--grid", action="store_true", help="the Table I grid's first pass (the test set)")
     args = parser.parse_args()
 
     # The BCs first (a variant's ensemble needs its seed's), then every rollout, in parallel.
@@ -157,14 +175,15 @@ def main() -> None:
         for obj in args.objects:
             list(pool.map(bc_checkpoint, [args.run] * len(args.seeds), [obj] * len(args.seeds), args.seeds))
         jobs = [
-            (args.run, v, obj, s, args.episodes)
+            (args.run, v, obj, s, args.episodes, args.grid)
             for obj in args.objects
             for v in args.variants
             for s in ([args.seeds[0]] if v == "knn" else args.seeds)
         ]
         list(pool.map(validate, *zip(*jobs, strict=True)))
-    summary = summarise(args.run, args.variants, args.objects, args.seeds, args.episodes)
-    path = args.run / "switch" / f"summary_{'_'.join(args.objects)}.json"
+    summary = summarise(args.run, args.variants, args.objects, args.seeds, args.episodes, args.grid)
+    placements = "grid" if args.grid else f"validation_{args.episodes}"
+    path = args.run / "switch" / f"summary_{placements}_{'_'.join(args.objects)}.json"
     path.write_text(json.dumps(summary, indent=1))
     print(json.dumps(summary, indent=1))
 

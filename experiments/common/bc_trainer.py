@@ -42,6 +42,7 @@ def train(
     ema: float | None = None,
     history: tuple[int, ...] = (),
     episode: np.ndarray | None = None,
+    history_noise: bool = False,
 ) -> BCNetwork:
     """The project's BC network trained on (states, actions) with its own loss and noise.
 
@@ -51,7 +52,9 @@ def train(
     Batches are drawn with replacement, or with ``epoch_sampling`` as lerobot-train's
     EpisodeAwareSampler does: a new permutation each epoch, its last short batch kept. With
     ``phases`` (index into ``PHASES`` per frame) the network is a :class:`PhaseBC` given them;
-    with ``history`` (lags in steps, and ``episode``, the episode of each frame) a :class:`HistoryBC`.
+    with ``history`` (lags in steps, and ``episode``, the episode of each frame) a :class:`HistoryBC`,
+    whose deltas are clean (the noise shifts the whole recent path) or with ``history_noise`` get
+    the noise of each past state drawn on its own.
     """
     torch.manual_seed(seed)
     s, a = to_frame(states, actions, frame)
@@ -61,8 +64,7 @@ def train(
         net.delta_std.copy_(deltas.std(0).clamp(min=1e-6))
     else:
         net = (BCNetwork if phases is None else PhaseBC)(settings.hidden_dims, settings.residual_pose)
-    # What the network sees beside the state: the phases, or the deltas (clean: the noise shifts
-    # the whole recent path).
+    # What the network sees beside the state: the phases, or the deltas.
     extra = deltas if history else None if phases is None else torch.as_tensor(phases)
     std, mean = s.std(0), s.mean(0)
     net.set_state_stats({"mean": mean.numpy(), "std": std.numpy()})
@@ -83,10 +85,17 @@ def train(
     averaged = None if ema is None else AveragedModel(net, multi_avg_fn=get_ema_multi_avg_fn(ema))
 
     def loss_of(idx: Tensor) -> Tensor:
-        state = s[idx]
+        clean = state = s[idx]
+        given = None if extra is None else extra[idx]
         if settings.noise_eta > 0:
-            state, _ = inject_state_noise(state, sigma_hat, settings.noise_eta, settings.noise_fraction, dims)
-        out = net(state) if extra is None else net(state, extra[idx])
+            state, _ = inject_state_noise(clean, sigma_hat, settings.noise_eta, settings.noise_fraction, dims)
+            if history_noise:  # each past state drifts on its own: the deltas see both drifts
+                past = [
+                    inject_state_noise(clean, sigma_hat, settings.noise_eta, settings.noise_fraction, dims)[0]
+                    for _ in history
+                ]
+                given = given + (state - clean)[:, None] - torch.stack(past, 1) + clean[:, None]
+        out = net(state) if given is None else net(state, given)
         return pose_loss(
             out, a[idx], settings.position_weight, settings.rotation_weight, settings.opening_weight
         )[0]
