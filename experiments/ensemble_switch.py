@@ -14,6 +14,9 @@ never the grid), beside its two parts alone.
 With ``--grid`` the same agents play the Table I grid's first pass (25 trials) instead: the test
 set, for the rule chosen on validation and its parts.
 
+A ``--run`` directory without a run in it gets what the experiment reads first, as ``reproduce``
+makes it at the paper's scale: the demonstrations of each object and the k-NN+ObjC.
+
 Writes ``<run>/switch/<variant>/<object>/s<seed>/`` (the checkpoint, ``validation_<episodes>.json``
 or ``grid.json``; skipped when there: resumable) and
 ``<run>/switch/summary_<validation_<episodes> or grid>_<objects>.json``: per variant and object
@@ -36,13 +39,17 @@ from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS, evaluate_policy
 from lerobot_chopsticks.reproduce.pipeline import (
     CONFIGS_DIR,
     SCALES,
+    collect,
+    dataset_dir,
     pretrained_path,
     run_training,
     save_ensemble,
+    train,
     train_args,
 )
 from lerobot_chopsticks.reproduce.report import wilson
 from lerobot_chopsticks.reproduce.rows import ENSEMBLE_KNN, ROWS
+from lerobot_chopsticks.seeds import TRAINING_SEED
 
 BC = ROWS["ensemble"].parts[0]  # bc_objc_noise
 PARTS = ("bc", "knn")  # the ensemble's parts alone, as variants of the summary
@@ -50,6 +57,18 @@ PARTS = ("bc", "knn")  # the ensemble's parts alone, as variants of the summary
 
 def scale_of(run: Path):
     return SCALES[json.loads((run / "scale.json").read_text())["scale"]]
+
+
+def prepare(run: Path, objects: list[str], workers: int) -> None:
+    """What a paper-scale ``reproduce`` run would hold and this reads: demonstrations, k-NN+ObjC."""
+    if not (run / "scale.json").is_file():
+        run.mkdir(parents=True, exist_ok=True)
+        (run / "scale.json").write_text(json.dumps({"scale": "full"}))
+    for obj in objects:
+        if not dataset_dir(run, obj).is_dir():
+            collect(run, obj, scale_of(run), workers)
+        if not pretrained_path(run, ENSEMBLE_KNN, obj).is_dir():
+            train(run, ENSEMBLE_KNN, obj, scale_of(run), CONFIGS_DIR, TRAINING_SEED)
 
 
 def bc_checkpoint(run: Path, obj: str, seed: int) -> Path:
@@ -169,6 +188,7 @@ def main() -> None:
     parser.add_argument("--grid", action="store_true", help="the Table I grid's first pass (the test set)")
     args = parser.parse_args()
 
+    prepare(args.run, args.objects, args.workers)
     # The BCs first (a variant's ensemble needs its seed's), then every rollout, in parallel.
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(args.workers, mp_context=context) as pool:
