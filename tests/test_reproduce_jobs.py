@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import signal
 import socket
 import subprocess
@@ -47,20 +48,27 @@ def _run_toy_jobs(out: Path, kind: str, address: str | None = None) -> tuple[dic
 
 
 @pytest.fixture
-def ray_head(ray_alone):
+def ray_head(ray_alone, tmp_path, monkeypatch):
     """A Ray head of 2 CPUs started by ``ray start``, as on a cluster: its workers import the
-    package from its environment. ``ray stop --force`` stops every Ray instance of this machine."""
+    package from its environment. ``ray stop --force`` stops every Ray instance of this machine.
+
+    Ray >= 2.61 starts a head only with the cluster's token (``ray start`` does not make one): the
+    head and this process read it from ``RAY_AUTH_TOKEN_PATH``, not the user's ``~/.ray``."""
     pytest.importorskip("ray")
+    token = tmp_path / "ray_auth_token"
+    token.write_text(secrets.token_hex(32))
+    monkeypatch.setenv("RAY_AUTH_TOKEN_PATH", str(token))
     ray_cli = str(Path(sys.executable).parent / "ray")
     port = _free_port()
     start = [ray_cli, "start", "--head", f"--port={port}", "--num-cpus=2"]
     start += ["--include-dashboard=false", "--disable-usage-stats"]
+    env = {**ENV, "RAY_AUTH_TOKEN_PATH": str(token)}
     try:
-        started = subprocess.run(start, env=ENV, capture_output=True, text=True, timeout=180)
+        started = subprocess.run(start, env=env, capture_output=True, text=True, timeout=180)
         assert started.returncode == 0, f"ray start failed:\n{started.stdout}\n{started.stderr}"
         yield f"127.0.0.1:{port}"
     finally:
-        subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=180)
+        subprocess.run([ray_cli, "stop", "--force"], env=env, capture_output=True, timeout=180)
 
 
 @pytest.mark.slow

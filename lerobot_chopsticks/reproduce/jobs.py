@@ -184,8 +184,10 @@ def executor(kind: str = "local", workers: int = 1, address: str | None = None) 
     Ray instance of ``workers`` CPUs when ``address`` is None.
 
     On a cluster, every node must import this package (and the jobs' functions) and see the jobs'
-    paths, absolute, on a shared filesystem; a local instance's workers inherit this process's
-    environment (``PYTHONPATH`` included) and working directory. On leaving, the jobs not done are
+    paths, absolute, on a shared filesystem (and, with Ray >= 2.61, the cluster's token: ``ray
+    get-auth-token --generate`` on the head, the same file or ``RAY_AUTH_TOKEN_PATH`` everywhere);
+    a local instance's workers inherit this process's environment (``PYTHONPATH`` included) and
+    working directory. On leaving, the jobs not done are
     cancelled and Ray is shut down if this call started it. Raises :class:`ExecutorError`.
     """
     if kind == "local":
