@@ -6,6 +6,7 @@ The errors LeRobot 0.6 gives for each fault are recorded here, as the hardware b
 
 import math
 import os
+import termios
 import time
 
 import dynamixel_sdk as dxl
@@ -280,11 +281,14 @@ def test_a_hardware_error_bit(twin, bus):
 
 def test_the_port_vanishes(twin, bus):
     twin.vanish_port()
-    # The SDK's pyserial read raises from inside the sync read (LeRobot does not wrap it)...
-    with pytest.raises(serial.SerialException) as e:
+    # pyserial raises from inside the sync read (LeRobot does not wrap it): from the read of the
+    # reply, or, where the pty still held output when it closed (a loaded machine), from the
+    # SDK's flush before the instruction (termios.error, not an OSError)...
+    with pytest.raises((serial.SerialException, termios.error)) as e:
         bus.sync_read("Present_Position", normalize=False)
-    assert str(e.value) == (
-        "device reports readiness to read but returned no data (device disconnected or multiple access on port?)"
+    assert str(e.value) in (
+        "device reports readiness to read but returned no data (device disconnected or multiple access on port?)",
+        "(5, 'Input/output error')",
     )
     # ...which leaves the SDK's port "in use": every later call is a ConnectionError...
     with pytest.raises(ConnectionError, match=r"\[TxRxResult\] Port is in use!$"):
