@@ -19,8 +19,8 @@ makes it at the paper's scale: the demonstrations of each object and the k-NN+Ob
 
 Writes ``<run>/switch/<variant>/<object>/s<seed>/`` (the checkpoint, ``validation_<episodes>.json``
 or ``grid.json``; skipped when there: resumable) and
-``<run>/switch/summary_<validation_<episodes> or grid>_<objects>.json``: per variant and object
-each agent's count, the pooled rate with its Wilson interval, and against the paper's rule the
+``<run>/switch/summary_<validation_<episodes> or grid>_<objects>.json`` (and its figure, ``.png``):
+per variant and object each agent's count, the pooled rate with its Wilson interval, and against the paper's rule the
 agents it beats and loses to and the exact McNemar p over the paired trials.
 """
 
@@ -175,6 +175,40 @@ def summarise(
     return summary
 
 
+def plot(summary: dict, episodes: int, placements: str, path: Path) -> None:
+    """Per object, each variant's agents (dots, successes of ``episodes``) and pooled rate (bar)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(summary), figsize=(4.5 * len(summary), 3.6), squeeze=False)
+    for ax, (obj, rows) in zip(axes[0], summary.items(), strict=True):
+        for x, row in enumerate(rows.values()):
+            ax.bar(x, row["rate"], color="0.85")
+            ax.errorbar(
+                x,
+                row["rate"],
+                yerr=[[row["rate"] - row["ci95"][0]], [row["ci95"][1] - row["rate"]]],
+                color="0.4",
+                capsize=3,
+            )
+            agents = [100 * k / episodes for k in row["per_agent"]]
+            ax.scatter([x] * len(agents), agents, color="C0", zorder=3, s=14)
+        ax.set_xticks(range(len(rows)), list(rows), rotation=30, ha="right")
+        ax.set_ylim(0, 100)
+        ax.set_title(obj)
+        ax.set_ylabel("success (%)")
+    fig.suptitle(
+        f"{placements}: dots, each agent (training seed) on {episodes} trials; bars, every trial pooled "
+        "with its 95 % Wilson interval",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--run", type=Path, required=True)
@@ -205,6 +239,7 @@ def main() -> None:
     placements = "grid" if args.grid else f"validation_{args.episodes}"
     path = args.run / "switch" / f"summary_{placements}_{'_'.join(args.objects)}.json"
     path.write_text(json.dumps(summary, indent=1))
+    plot(summary, GRID_TRIALS if args.grid else args.episodes, placements, path.with_suffix(".png"))
     print(json.dumps(summary, indent=1))
 
 
