@@ -3,8 +3,8 @@
 The paper's switch (the distance to the demonstrations) cannot see the cube's failure: BC fails
 inside the data, and the ensemble follows the k-NN on 0.3-0.4 % of the steps. This assembles, for
 each BC+ObjC+Noise agent of ``--seeds`` (trained first, as ``reproduce`` trains the row, if the run
-lacks it) and the run's k-NN+ObjC, one ensemble per rule of ``--variants`` (``distance``, or
-``disagreement:M`` / ``either:M`` with ``disagreement_m`` = M metres; ``BCKnnEnsembleConfig.switch``)
+lacks it) and the run's k-NN+ObjC, one ensemble per rule of ``--variants`` (``distance``, ``stall``,
+or ``disagreement:M`` / ``either:M`` with ``disagreement_m`` = M metres; ``BCKnnEnsembleConfig.switch``)
 and rolls each out on ``--episodes`` validation placements (uniform random, env seeds 200 000, ...,
 never the grid), beside its two parts alone.
 

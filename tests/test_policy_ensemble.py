@@ -21,6 +21,7 @@ from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble i
 from lerobot_chopsticks.policies.bc_knn_ensemble.modeling_bc_knn_ensemble import (
     CALIBRATION_QUERIES,
     BCKnnEnsemblePolicy,
+    StallLatch,
 )
 from lerobot_chopsticks.policies.common.knn import pose_features
 from lerobot_chopsticks.policies.knn.configuration_knn import KnnConfig
@@ -105,6 +106,42 @@ def test_the_disagreement_switch_follows_knn_where_the_targets_are_apart_whateve
         assert 0 < (apart >= threshold).sum() < len(states) and (far != (apart >= threshold)).any()
     finally:
         policy.config.switch, policy.config.disagreement_m = "distance", 0.003
+
+
+def test_the_stall_switch_follows_knn_until_the_pose_holds_still_then_bc_until_reset(trained, dataset):
+    """Two episodes side by side: the first holds still over steps 3-11 and moves again from 12,
+    the second moves 1.5 mm every step. The first hands over to the BC at step 7, when its last
+    stall_steps (5) states are still, and keeps the BC when it moves again; the second keeps the
+    k-NN; reset gives the first back to the k-NN."""
+    policy, pre, _ = trained
+    start = pre({OBS_STATE: dataset[10][OBS_STATE]})[OBS_STATE][0]
+    step = torch.zeros(11)
+    step[0] = 0.0015
+
+    def states(t: int) -> torch.Tensor:
+        return torch.stack([start + step * (t if t < 3 or t >= 12 else 3), start + step * t])
+
+    policy.config.switch, policy.stall = (
+        "stall",
+        StallLatch(5, policy.config.stall_m, policy.config.stall_rad),
+    )
+    try:
+        policy.reset()
+        used = []
+        for t in range(15):
+            action = policy.select_action({OBS_STATE: states(t)})
+            used.append(policy.last_used_knn)
+            if not used[-1][0]:
+                assert torch.equal(action[0], policy.network(states(t))[0])
+        assert [u[0] for u in used] == [True] * 7 + [False] * 8
+        assert all(u[1] for u in used)
+        policy.reset()
+        policy.select_action({OBS_STATE: states(20)})
+        assert policy.last_used_knn.all()
+    finally:
+        policy.config.switch = "distance"
+        policy.stall = StallLatch(policy.config.stall_steps, policy.config.stall_m, policy.config.stall_rad)
+        policy.reset()
 
 
 def test_alpha_is_calibrated_on_held_out_episodes_and_saved(trained, tmp_path):
@@ -218,8 +255,10 @@ def test_from_agents_needs_a_config_that_describes_both_agents():
         ({"alpha_quantile": 1.5}, r"^alpha_quantile must be in \(0, 1\], got 1\.5$"),
         ({"alpha_holdout_fraction": 0.0}, r"^alpha_holdout_fraction must be in \(0, 1\), got 0\.0$"),
         ({"alpha_holdout_fraction": 1.0}, r"^alpha_holdout_fraction must be in \(0, 1\), got 1\.0$"),
-        ({"switch": "vote"}, r"^switch must be one of distance, disagreement, either, got 'vote'$"),
+        ({"switch": "vote"}, r"^switch must be one of distance, disagreement, either, stall, got 'vote'$"),
         ({"disagreement_m": 0.0}, r"^disagreement_m must be > 0, got 0\.0$"),
+        ({"stall_steps": 1}, r"^stall_steps must be >= 2, got 1$"),
+        ({"stall_rad": 0.0}, r"^stall_m and stall_rad must be > 0, got 0\.001, 0\.0$"),
     ],
 )
 def test_config_settings_are_checked(settings, message):

@@ -9,7 +9,7 @@ from lerobot.configs import PreTrainedConfig
 from lerobot_chopsticks.policies.common.settings import BCSettings, KnnSettings
 from lerobot_chopsticks.policies.config_base import FramePolicyConfig
 
-SWITCHES = ("distance", "disagreement", "either")  # BCKnnEnsembleConfig.switch
+SWITCHES = ("distance", "disagreement", "either", "stall")  # BCKnnEnsembleConfig.switch
 
 
 @dataclass
@@ -41,7 +41,10 @@ class BCKnnEnsembleConfig(FramePolicyConfig):
     ``switch`` picks the rule (issue #29): ``distance`` is the paper's above; ``disagreement``
     follows the k-NN iff its target position and the BC's are ``disagreement_m`` or more apart,
     which can fire inside the data, where the distance cannot; ``either`` follows the k-NN when
-    either rule says so.
+    either rule says so. ``stall`` turns the roles round: the k-NN until the episode's pose has
+    stalled (the tip within ``stall_m`` and the opening within ``stall_rad`` over ``stall_steps``
+    consecutive steps: the demonstrations never hold still for 50, and most of the k-NN's failures
+    end so), then the BC for the rest of the episode.
     """
 
     frame: str = "object"
@@ -54,6 +57,9 @@ class BCKnnEnsembleConfig(FramePolicyConfig):
     alpha_holdout_fraction: float = 0.1
     switch: str = "distance"
     disagreement_m: float = 0.003
+    stall_steps: int = 100
+    stall_m: float = 0.001
+    stall_rad: float = 0.005
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -69,3 +75,7 @@ class BCKnnEnsembleConfig(FramePolicyConfig):
             raise ValueError(f"switch must be one of {', '.join(SWITCHES)}, got {self.switch!r}")
         if not self.disagreement_m > 0:
             raise ValueError(f"disagreement_m must be > 0, got {self.disagreement_m}")
+        if self.stall_steps < 2:
+            raise ValueError(f"stall_steps must be >= 2, got {self.stall_steps}")
+        if not (self.stall_m > 0 and self.stall_rad > 0):
+            raise ValueError(f"stall_m and stall_rad must be > 0, got {self.stall_m}, {self.stall_rad}")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
-from lerobot_chopsticks.layout import POS
+from lerobot_chopsticks.layout import OPENING, POS
 from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble import BCKnnEnsembleConfig
 from lerobot_chopsticks.policies.common.bc import BCNetwork, bc_loss, noise_scales
 from lerobot_chopsticks.policies.common.checkpoint import CheckedLoad
@@ -44,9 +45,35 @@ logger = logging.getLogger(__name__)
 CALIBRATION_QUERIES = 5000  # held-out frames whose neighbour distances calibrate alpha
 
 
+class StallLatch:
+    """Per environment, whether its pose has stalled since ``reset``: the tip within ``metres`` and
+    the opening within ``radians`` over ``steps`` consecutive states (once stalled, stays so)."""
+
+    def __init__(self, steps: int, metres: float, radians: float):
+        self.metres, self.radians = metres, radians
+        self.window: deque[np.ndarray] = deque(maxlen=steps)
+        self.stalled: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.window.clear()
+        self.stalled = None
+
+    def push(self, states: Tensor) -> np.ndarray:
+        """Record states (B, 11); the (B,) stalled flags, this step included."""
+        pose = torch.cat([states[:, POS], states[:, OPENING, None]], -1).detach().cpu().numpy()
+        self.window.append(pose)
+        if self.stalled is None:
+            self.stalled = np.zeros(len(pose), dtype=bool)
+        if len(self.window) == self.window.maxlen:
+            poses = np.stack(self.window)  # (steps, B, 4)
+            span = poses.max(0) - poses.min(0)
+            self.stalled |= (np.linalg.norm(span[:, :3], axis=-1) < self.metres) & (span[:, 3] < self.radians)
+        return self.stalled.copy()
+
+
 class BCKnnEnsemblePolicy(CheckedLoad, PreTrainedPolicy):
     """BC where the state is close to the demonstrations, k-NN where it has drifted away (or,
-    with ``config.switch``, where the two parts disagree)."""
+    with ``config.switch``, where the two parts disagree, or the k-NN until it stalls)."""
 
     config_class = BCKnnEnsembleConfig
     name = "bc_knn_ensemble"
@@ -60,6 +87,7 @@ class BCKnnEnsemblePolicy(CheckedLoad, PreTrainedPolicy):
         self.index = KnnIndex(config.knn)
         self.register_buffer("calibrated_alpha", torch.tensor(float("nan"), dtype=torch.float64))
         self.history = StateHistory(config.knn.n_history)
+        self.stall = StallLatch(config.stall_steps, config.stall_m, config.stall_rad)
         self.last_used_knn: np.ndarray | None = None  # (B,) bool: the last action's source per env
         if dataset_meta is not None:
             self.network.set_state_stats(frame_state_stats(dataset_meta, config.frame))
@@ -129,8 +157,9 @@ class BCKnnEnsemblePolicy(CheckedLoad, PreTrainedPolicy):
         """The threshold in use: the config's, else the calibrated one."""
         return self.config.alpha if self.config.alpha is not None else float(self.calibrated_alpha)
 
-    def act(self, history: Tensor) -> tuple[Tensor, np.ndarray]:
-        """Actions (B, 8) and whether each came from the k-NN (B,), for histories (B, n_history, 11)."""
+    def act(self, history: Tensor, stalled: np.ndarray | None = None) -> tuple[Tensor, np.ndarray]:
+        """Actions (B, 8) and whether each came from the k-NN (B,), for histories (B, n_history, 11)
+        and, for the ``stall`` switch, whether each episode has stalled (B,)."""
         dist, rows = self.index.query(
             pose_features(history.cpu().numpy(), self.config.knn), self.config.knn.k
         )
@@ -138,7 +167,10 @@ class BCKnnEnsemblePolicy(CheckedLoad, PreTrainedPolicy):
         far = dist.mean(-1) >= self.alpha
         gap = (bc_action[:, POS] - knn_action[:, POS]).detach().norm(dim=-1).cpu().numpy()
         apart = gap >= self.config.disagreement_m
-        use_knn = {"distance": far, "disagreement": apart, "either": far | apart}[self.config.switch]
+        if self.config.switch == "stall":
+            use_knn = ~stalled
+        else:
+            use_knn = {"distance": far, "disagreement": apart, "either": far | apart}[self.config.switch]
         mask = torch.from_numpy(use_knn[:, None]).to(history.device)
         return torch.where(mask, knn_action, bc_action), use_knn
 
@@ -163,11 +195,14 @@ class BCKnnEnsemblePolicy(CheckedLoad, PreTrainedPolicy):
     def select_action(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
         self.prepare()
         self.network.check_state_stats()
-        action, self.last_used_knn = self.act(self.history.push(batch[OBS_STATE]))
+        state = batch[OBS_STATE]
+        stalled = self.stall.push(state) if self.config.switch == "stall" else None
+        action, self.last_used_knn = self.act(self.history.push(state), stalled)
         return action
 
     def reset(self) -> None:
         self.history.reset()
+        self.stall.reset()
         self.last_used_knn = None
 
     def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:

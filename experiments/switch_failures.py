@@ -1,0 +1,91 @@
+"""How an ensemble's parts fail on validation placements (issue #29, item 2): which signal a switch needs.
+
+On validation the k-NN+ObjC alone beat every ensemble rule, and the BC agents often succeed where
+it fails; a switch that beats both parts must see the k-NN's failures. This rolls a checkpoint out
+on ``--episodes`` validation placements (env seeds 200 000, ..., never the grid) and classifies
+each failure from the states it recorded:
+
+- ``no close``: the opening never fell 20 mrad below its largest value (the sticks never closed);
+- ``missed``: they closed, and the object never rose 5 mm;
+- ``dropped``: the object rose 5 mm or more and the episode still failed;
+
+and for every failure whether the tip had *stalled*: moved less than 1 mm over the last 500 steps.
+
+    cd experiments && OMP_NUM_THREADS=1 MUJOCO_GL=egl python switch_failures.py --object cube \
+        --checkpoint RUN/train/knn_objc/cube/seed_1000/checkpoints/last/pretrained_model --episodes 100 \
+        --out RUN/switch/failures_knn_cube.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+CLOSE_DROP_RAD = 0.02  # the opening this far below its largest value: the close has begun
+LIFT_M = 0.005  # the object this far above its start: it was lifted
+STALL_STEPS, STALL_M = 500, 0.001  # the tip moved less than STALL_M over the last STALL_STEPS: stalled
+
+
+def classify(states: np.ndarray) -> tuple[str, bool]:
+    """(kind, stalled) of one failed episode's states (T, 11)."""
+    from lerobot_chopsticks.layout import OBJECT, OPENING, POS
+
+    opening, rise = states[:, OPENING], states[:, OBJECT][:, 2] - states[0, OBJECT][2]
+    tip = states[-STALL_STEPS:, POS]
+    stalled = bool(np.linalg.norm(tip.max(0) - tip.min(0)) < STALL_M)
+    if not (opening < opening.max() - CLOSE_DROP_RAD).any():
+        return "no close", stalled
+    return ("dropped" if rise.max() >= LIFT_M else "missed"), stalled
+
+
+def failures(obj: str, checkpoint: Path, episodes: int, episode_length: int) -> dict:
+    from lerobot.utils.constants import OBS_STATE
+
+    from lerobot_chopsticks.envs import ChopsticksEnvConfig
+    from lerobot_chopsticks.layout import STATE_DIM
+    from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS, run_eval_policy
+    from lerobot_chopsticks.seeds import VALIDATION_START_SEED
+
+    env_cfg = ChopsticksEnvConfig(task=obj, placement="random", episode_length=episode_length)
+    info = run_eval_policy(env_cfg, checkpoint, episodes, VALIDATION_START_SEED, min(episodes, GRID_TRIALS))
+    states = info["episodes"][OBS_STATE].numpy().reshape(-1, STATE_DIM)
+    index = info["episodes"]["episode_index"].numpy()
+    per_failure = {}
+    for episode in info["per_episode"]:
+        if not episode["success"]:  # its last frame is the observation after the end: the next reset's
+            kind, stalled = classify(states[index == episode["episode_ix"]][:-1])
+            per_failure[int(episode["seed"])] = {"kind": kind, "stalled": stalled}
+    return {
+        "object": obj,
+        "checkpoint": str(checkpoint),
+        "successes": [bool(ep["success"]) for ep in info["per_episode"]],
+        "env_seeds": [int(ep["seed"]) for ep in info["per_episode"]],
+        "failures": per_failure,
+        "kinds": dict(Counter(f["kind"] for f in per_failure.values())),
+        "stalled": sum(f["stalled"] for f in per_failure.values()),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--object", required=True)
+    parser.add_argument("--checkpoint", type=Path, required=True)
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--episode-length", type=int, default=1500)
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    record = failures(args.object, args.checkpoint, args.episodes, args.episode_length)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(record, indent=1))
+    print(
+        json.dumps({k: record[k] for k in ("kinds", "stalled")}),
+        f"{sum(record['successes'])}/{args.episodes}",
+    )
+
+
+if __name__ == "__main__":
+    main()
