@@ -21,7 +21,9 @@ Writes ``<run>/switch/<variant>/<object>/s<seed>/`` (the checkpoint, ``validatio
 or ``grid.json``; skipped when there: resumable) and
 ``<run>/switch/summary_<validation_<episodes> or grid>_<objects>.json`` (and its figure, ``.png``):
 per variant and object each agent's count, the pooled rate with its Wilson interval, and against the paper's rule the
-agents it beats and loses to and the exact McNemar p over the paired trials.
+agents it beats and loses to and the exact McNemar p over the paired trials; under ``all objects``,
+per variant, the objects pooled with the training seed as the unit (Table I's bootstrap interval)
+and its probability of improvement over each part alone.
 """
 
 from __future__ import annotations
@@ -32,9 +34,11 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
 from agent_seeds import read_or_write, validation_record
 from scipy.stats import binomtest
 
+from lerobot_chopsticks.reproduce import seed_stats
 from lerobot_chopsticks.reproduce.evaluate import GRID_TRIALS, evaluate_policy
 from lerobot_chopsticks.reproduce.pipeline import (
     CONFIGS_DIR,
@@ -149,12 +153,14 @@ def compare(records: list[dict], baseline: list[dict]) -> dict:
 def summarise(
     run: Path, variants: list[str], objects: list[str], seeds: list[int], episodes: int, grid: bool
 ) -> dict:
-    summary = {}
+    summary, matrices = {}, {v: {} for v in variants}
     for obj in objects:
         per_variant = {
             v: [validate(run, v, obj, s, episodes, grid) for s in ([seeds[0]] if v == "knn" else seeds)]
             for v in variants
         }
+        for v, records in per_variant.items():
+            matrices[v][obj] = seed_stats.outcomes(records)
         rows = {}
         for variant, records in per_variant.items():
             k = sum(sum(r["successes"]) for r in records)
@@ -172,7 +178,23 @@ def summarise(
                 row["against_distance"] = compare(records, per_variant["distance"])
             rows[variant] = row
         summary[obj] = rows
-    return summary
+    return summary, over_objects(matrices)
+
+
+def over_objects(matrices: dict[str, dict[str, np.ndarray]]) -> dict:
+    """Per variant, every object pooled with the training seed as the unit: the mean and its
+    two-level bootstrap interval (``reproduce/seed_stats.py``, as Table I's), each agent's rate, and
+    the probability that it improves on each part alone (rliable's, over the per-object rates)."""
+    pooled = {}
+    for variant, per_object in matrices.items():
+        row = seed_stats.summarise(list(per_object.values()))
+        row["p_improvement_over"] = {
+            part: seed_stats.probability_of_improvement(per_object, matrices[part])
+            for part in PARTS
+            if part in matrices and part != variant
+        }
+        pooled[variant] = row
+    return pooled
 
 
 def plot(summary: dict, episodes: int, placements: str, path: Path) -> None:
@@ -235,12 +257,12 @@ def main() -> None:
             for s in ([args.seeds[0]] if v == "knn" else args.seeds)
         ]
         list(pool.map(validate, *zip(*jobs, strict=True)))
-    summary = summarise(args.run, args.variants, args.objects, args.seeds, args.episodes, args.grid)
+    summary, pooled = summarise(args.run, args.variants, args.objects, args.seeds, args.episodes, args.grid)
     placements = "grid" if args.grid else f"validation_{args.episodes}"
     path = args.run / "switch" / f"summary_{placements}_{'_'.join(args.objects)}.json"
-    path.write_text(json.dumps(summary, indent=1))
+    path.write_text(json.dumps({**summary, "all objects": pooled}, indent=1))
     plot(summary, GRID_TRIALS if args.grid else args.episodes, placements, path.with_suffix(".png"))
-    print(json.dumps(summary, indent=1))
+    print(json.dumps(pooled, indent=1))
 
 
 if __name__ == "__main__":

@@ -10,10 +10,14 @@ each failure from the states it recorded:
 - ``dropped``: the object rose 5 mm or more and the episode still failed;
 
 and for every failure whether the tip had *stalled*: moved less than 1 mm over the last 500 steps.
+With ``--data`` it counts instead the demonstrations that ever hold still as the ``stall`` switch
+means it (tip within 1 mm and opening within 5 mrad over 25, 50 or 100 steps): the rule must not
+fire where the expert would be.
 
     cd experiments && OMP_NUM_THREADS=1 MUJOCO_GL=egl python switch_failures.py --object cube \
         --checkpoint RUN/train/knn_objc/cube/seed_1000/checkpoints/last/pretrained_model --episodes 100 \
         --out RUN/switch/failures_knn_cube.json
+    cd experiments && python switch_failures.py --data RUN/data/cube --out RUN/switch/still_demos_cube.json
 """
 
 from __future__ import annotations
@@ -40,6 +44,28 @@ def classify(states: np.ndarray) -> tuple[str, bool]:
     if not (opening < opening.max() - CLOSE_DROP_RAD).any():
         return "no close", stalled
     return ("dropped" if rise.max() >= LIFT_M else "missed"), stalled
+
+
+def still_demonstrations(data: Path, windows=(25, 50, 100)) -> dict:
+    """Per window length, how many demonstrations hold still over one (the ``stall`` switch's test)."""
+    from common.demos import load_demos
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    from lerobot_chopsticks.layout import OPENING, POS
+    from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble import BCKnnEnsembleConfig
+
+    config, demos = BCKnnEnsembleConfig(device="cpu"), load_demos(data)
+    counts = dict.fromkeys(windows, 0)
+    for episode in np.unique(demos.episode):
+        states = demos.states[demos.episode == episode]
+        for steps in windows:
+            tip = sliding_window_view(states[:, POS], steps, axis=0)  # (n, 3, steps)
+            opening = sliding_window_view(states[:, OPENING], steps)
+            still = (np.linalg.norm(tip.max(-1) - tip.min(-1), axis=-1) < config.stall_m) & (
+                opening.max(-1) - opening.min(-1) < config.stall_rad
+            )
+            counts[steps] += bool(still.any())
+    return {"data": str(data), "episodes": len(np.unique(demos.episode)), "still_over_steps": counts}
 
 
 def failures(obj: str, checkpoint: Path, episodes: int, episode_length: int) -> dict:
@@ -72,19 +98,24 @@ def failures(obj: str, checkpoint: Path, episodes: int, episode_length: int) -> 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--object", required=True)
-    parser.add_argument("--checkpoint", type=Path, required=True)
+    parser.add_argument("--object")
+    parser.add_argument("--checkpoint", type=Path)
+    parser.add_argument("--data", type=Path, help="count the still demonstrations of this dataset instead")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--episode-length", type=int, default=1500)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
-    record = failures(args.object, args.checkpoint, args.episodes, args.episode_length)
+    if args.data is not None:
+        record = summary = still_demonstrations(args.data)
+    elif args.object and args.checkpoint:
+        record = failures(args.object, args.checkpoint, args.episodes, args.episode_length)
+        summary = {k: record[k] for k in ("kinds", "stalled")}
+        summary["success"] = f"{sum(record['successes'])}/{args.episodes}"
+    else:
+        parser.error("give --object and --checkpoint, or --data")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(record, indent=1))
-    print(
-        json.dumps({k: record[k] for k in ("kinds", "stalled")}),
-        f"{sum(record['successes'])}/{args.episodes}",
-    )
+    print(json.dumps(summary))
 
 
 if __name__ == "__main__":

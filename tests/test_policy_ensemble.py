@@ -109,17 +109,19 @@ def test_the_disagreement_switch_follows_knn_where_the_targets_are_apart_whateve
 
 
 def test_the_stall_switch_follows_knn_until_the_pose_holds_still_then_bc_until_reset(trained, dataset):
-    """Two episodes side by side: the first holds still over steps 3-11 and moves again from 12,
-    the second moves 1.5 mm every step. The first hands over to the BC at step 7, when its last
-    stall_steps (5) states are still, and keeps the BC when it moves again; the second keeps the
-    k-NN; reset gives the first back to the k-NN."""
+    """Two episodes side by side, in the policy's (object) frame: the first holds still over steps
+    3-11 and moves again from 12; in the second the object moves 1.5 mm every step and the tip with
+    it (a lift: still in the object frame, moving in the robot's). The first hands over to the BC at
+    step 7, when its last stall_steps (5) states are still, and keeps the BC when it moves again;
+    the second keeps the k-NN; reset gives the first back to the k-NN."""
     policy, pre, _ = trained
+    assert policy.config.frame == "object"
     start = pre({OBS_STATE: dataset[10][OBS_STATE]})[OBS_STATE][0]
-    step = torch.zeros(11)
-    step[0] = 0.0015
+    tip_step, object_step = torch.zeros(11), torch.zeros(11)
+    tip_step[0], object_step[10] = 0.0015, 0.0015
 
     def states(t: int) -> torch.Tensor:
-        return torch.stack([start + step * (t if t < 3 or t >= 12 else 3), start + step * t])
+        return torch.stack([start + tip_step * (t if t < 3 or t >= 12 else 3), start + object_step * t])
 
     policy.config.switch, policy.stall = (
         "stall",

@@ -41,10 +41,10 @@ class BCKnnEnsembleConfig(FramePolicyConfig):
     ``switch`` picks the rule (issue #29): ``distance`` is the paper's above; ``disagreement``
     follows the k-NN iff its target position and the BC's are ``disagreement_m`` or more apart,
     which can fire inside the data, where the distance cannot; ``either`` follows the k-NN when
-    either rule says so. ``stall`` turns the roles round: the k-NN until the episode's pose has
-    stalled (the tip within ``stall_m`` and the opening within ``stall_rad`` over ``stall_steps``
-    consecutive steps: the demonstrations never hold still for 50, and most of the k-NN's failures
-    end so), then the BC for the rest of the episode.
+    either rule says so. ``stall`` turns the roles round: the k-NN until the robot has stalled
+    (its tip, in the robot frame, within ``stall_m`` and the opening within ``stall_rad`` over
+    ``stall_steps`` consecutive steps: the demonstrations never hold still for 50, and most of the
+    k-NN's failures end so), then the BC for the rest of the episode.
     """
 
     frame: str = "object"

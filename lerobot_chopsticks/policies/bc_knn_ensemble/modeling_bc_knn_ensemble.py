@@ -26,6 +26,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
+from lerobot_chopsticks.frames import state_from_object_frame
 from lerobot_chopsticks.layout import OPENING, POS
 from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble import BCKnnEnsembleConfig
 from lerobot_chopsticks.policies.common.bc import BCNetwork, bc_loss, noise_scales
@@ -47,7 +48,8 @@ CALIBRATION_QUERIES = 5000  # held-out frames whose neighbour distances calibrat
 
 class StallLatch:
     """Per environment, whether its pose has stalled since ``reset``: the tip within ``metres`` and
-    the opening within ``radians`` over ``steps`` consecutive states (once stalled, stays so)."""
+    the opening within ``radians`` over ``steps`` consecutive robot-frame states (once stalled,
+    stays so)."""
 
     def __init__(self, steps: int, metres: float, radians: float):
         self.metres, self.radians = metres, radians
@@ -196,7 +198,11 @@ class BCKnnEnsemblePolicy(CheckedLoad, PreTrainedPolicy):
         self.prepare()
         self.network.check_state_stats()
         state = batch[OBS_STATE]
-        stalled = self.stall.push(state) if self.config.switch == "stall" else None
+        stalled = None
+        if self.config.switch == "stall":
+            # The robot's pose, not the policy's: in the object frame a held object keeps the tip still.
+            robot = state_from_object_frame(state) if self.config.frame == "object" else state
+            stalled = self.stall.push(robot)
         action, self.last_used_knn = self.act(self.history.push(state), stalled)
         return action
 
