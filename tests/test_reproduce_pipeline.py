@@ -175,6 +175,28 @@ def test_rows_added_to_a_finished_run_are_trained_evaluated_and_reported_beside(
     assert json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"] == []
 
 
+@pytest.mark.slow
+def test_the_stall_row_is_the_tables_bc_and_knn_with_the_stall_switch(tiny_run):
+    """``--extra_agents=[stall]`` assembles, per seed, Table I's BC+ObjC+Noise agent and k-NN+ObjC
+    with the stall switch (nothing trained again) and reports the row beside Table I."""
+    import torch
+
+    from lerobot_chopsticks.policies.bc_knn_ensemble.modeling_bc_knn_ensemble import BCKnnEnsemblePolicy
+    from lerobot_chopsticks.reproduce.pipeline import pretrained_path
+
+    rerun = rerun_records(tiny_run, "--extra_agents=[stall]")
+    assert rerun == sorted(
+        [*records("eval", ["ensemble_stall"]), *records("train", ["ensemble_stall"]), "report.json"]
+    )
+    stall = BCKnnEnsemblePolicy.from_pretrained(pretrained_path(tiny_run, "ensemble_stall", "cube", 1001))
+    paper = BCKnnEnsemblePolicy.from_pretrained(pretrained_path(tiny_run, "ensemble", "cube", 1001))
+    assert (stall.config.switch, paper.config.switch) == ("stall", "distance")
+    for a, b in zip(stall.state_dict().values(), paper.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    beside = json.loads((tiny_run / "table_1.json").read_text())["beside_table_1"]
+    assert [r["agent"] for r in beside] == ["ensemble_stall"]
+
+
 def test_extra_agents_are_lerobot_policies_trained_for_their_configs_steps_at_full_scale(tmp_path, capsys):
     from lerobot_chopsticks.cli import parse_config
     from lerobot_chopsticks.reproduce.pipeline import CONFIGS_DIR, SCALES, ReproduceConfig, train_args
@@ -190,7 +212,9 @@ def test_extra_agents_are_lerobot_policies_trained_for_their_configs_steps_at_fu
     assert "--steps=10000" in train_args(tmp_path, "bc_objc", "cube", SCALES["full"], CONFIGS_DIR)
     with pytest.raises(SystemExit):
         parse_config(ReproduceConfig, ["--extra_agents=[act,pi0]"], "reproduce")
-    assert "extra_agents must be among act, diffusion, dart, dagger; got pi0" in capsys.readouterr().err
+    assert (
+        "extra_agents must be among act, diffusion, dart, dagger, stall; got pi0" in capsys.readouterr().err
+    )
 
 
 def test_scale_defaults_to_the_papers(capsys):

@@ -347,24 +347,33 @@ def run_training(args: list[str], log: Path, checkpoint: Path, trainer: str = "m
 
 def assemble_ensemble(out: Path, obj: str, configs: Path, name: str, seed: int = TRAINING_SEED) -> dict:
     """The ensemble row ``name``'s agent of ``seed`` on ``obj``: its BC row's agent of that seed and
-    its k-NN (one agent: its first seed's) (:func:`save_ensemble`). The paper's ensemble combines
-    bc_objc_noise and knn_objc, which ensemble.json describes; the ensembles beside Table I take
-    their BC's own settings (``Row.own_bc_settings``: BC+ObjC's, without noise)."""
+    its k-NN (one agent: its first seed's) (:func:`save_ensemble`), with the row's switch. The
+    paper's ensemble combines bc_objc_noise and knn_objc, which ensemble.json describes; the DART and
+    DAgger ensembles take their BC's own settings (``Row.own_bc_settings``: BC+ObjC's, without noise)."""
     row = ROWS[name]
     bc, knn = row.parts
     bc_path, knn_path = pretrained_path(out, bc, obj, seed), pretrained_path(out, knn, obj)
     log = out / "logs" / f"train_{name}_{obj}_seed{seed}.log"
     target = pretrained_path(out, name, obj, seed)
-    return save_ensemble(configs / "ensemble.json", bc_path, knn_path, target, log, row.own_bc_settings)
+    return save_ensemble(
+        configs / "ensemble.json", bc_path, knn_path, target, log, row.own_bc_settings, row.switch
+    )
 
 
 def save_ensemble(
-    config_path: Path, bc_path: Path, knn_path: Path, target: Path, log: Path, bc_from_agent: bool = False
+    config_path: Path,
+    bc_path: Path,
+    knn_path: Path,
+    target: Path,
+    log: Path,
+    bc_from_agent: bool = False,
+    switch: str | None = None,
 ) -> dict:
     """``config_path``'s ensemble policy over the BC and k-NN checkpoints, saved at ``target`` as
     lerobot-train saves a checkpoint (lerobot-eval loads it). With the config's BC settings,
     lerobot-train of the config would train the same BC network bit for bit (same config, seed and
-    data) and index the same frames; ``bc_from_agent`` takes them from the BC checkpoint instead."""
+    data) and index the same frames; ``bc_from_agent`` takes them from the BC checkpoint instead;
+    ``switch``, if given, replaces the config's rule."""
     import draccus
     from lerobot.configs import PreTrainedConfig
     from lerobot.policies import make_pre_post_processors
@@ -380,6 +389,8 @@ def save_ensemble(
         bc, knn = NoiseBCPolicy.from_pretrained(bc_path), KnnPolicy.from_pretrained(knn_path)
         if bc_from_agent:
             config.bc = replace(config.bc, **{f.name: getattr(bc.config, f.name) for f in fields(BCSettings)})
+        if switch is not None:
+            config = replace(config, switch=switch)
         ensemble = BCKnnEnsemblePolicy.from_agents(config, bc, knn)
         ensemble.save_pretrained(target)  # calibrates alpha
         for processor in make_pre_post_processors(ensemble.config):

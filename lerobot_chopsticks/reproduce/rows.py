@@ -15,6 +15,7 @@ class Row:
     # What it trains on: the demonstrations ("demos"), DART's ("dart"), its DAgger chain's ("dagger").
     data: str = "demos"
     parts: tuple[str, str] | None = None  # an ensemble, assembled: its BC row and its k-NN row
+    switch: str = "distance"  # an ensemble's rule between its parts (BCKnnEnsembleConfig.switch)
     own_bc_settings: bool = False  # an ensemble with its BC's settings, not configs/ensemble.json's
     single_agent: bool = False  # one agent whatever the training seeds: nothing random in what it is
     chunking: bool = False  # LeRobot's chunking policies: they train for Scale.chunk_steps
@@ -91,6 +92,15 @@ ROWS: dict[str, Row] = {
             parts=("bc_objc_dagger", ENSEMBLE_KNN),
             own_bc_settings=True,
             extra="dagger",
+        ),
+        # The paper's ensemble with the switch chosen on validation (docs/BEYOND_THE_PAPER.md): the
+        # k-NN until the robot stalls, then the BC.
+        Row(
+            "ensemble_stall",
+            "Ensemble, stall switch",
+            parts=("bc_objc_noise", ENSEMBLE_KNN),
+            switch="stall",
+            extra="stall",
         ),
     )
 }
