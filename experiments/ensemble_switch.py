@@ -3,8 +3,9 @@
 The paper's switch (the distance to the demonstrations) cannot see the cube's failure: BC fails
 inside the data, and the ensemble follows the k-NN on 0.3-0.4 % of the steps. This assembles, for
 each BC+ObjC+Noise agent of ``--seeds`` (trained first, as ``reproduce`` trains the row, if the run
-lacks it) and the run's k-NN+ObjC, one ensemble per rule of ``--variants`` (``distance``, ``stall``,
-or ``disagreement:M`` / ``either:M`` with ``disagreement_m`` = M metres; ``BCKnnEnsembleConfig.switch``)
+lacks it) and the run's k-NN+ObjC, one ensemble per rule of ``--variants`` (``distance``, ``stall``
+or ``stall:N`` with ``stall_steps`` = N, ``disagreement:M`` / ``either:M`` with ``disagreement_m`` = M
+metres; ``BCKnnEnsembleConfig.switch``)
 and rolls each out on ``--episodes`` validation placements (uniform random, env seeds 200 000, ...,
 never the grid), beside its two parts alone.
 
@@ -86,11 +87,13 @@ def bc_checkpoint(run: Path, obj: str, seed: int) -> Path:
 
 def variant_config(variant: str, target: Path) -> Path:
     """``configs/ensemble.json`` with the variant's switch, written into ``target``."""
-    switch, _, metres = variant.partition(":")
+    switch, _, value = variant.partition(":")
     config = json.loads((CONFIGS_DIR / "ensemble.json").read_text())
     config["policy"]["switch"] = switch
-    if metres:
-        config["policy"]["disagreement_m"] = float(metres)
+    if value and switch == "stall":
+        config["policy"]["stall_steps"] = int(value)
+    elif value:
+        config["policy"]["disagreement_m"] = float(value)
     target.mkdir(parents=True, exist_ok=True)
     path = target / "ensemble.json"
     path.write_text(json.dumps(config, indent=1))

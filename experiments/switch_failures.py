@@ -12,7 +12,8 @@ each failure from the states it recorded:
 and for every failure whether the tip had *stalled*: moved less than 1 mm over the last 500 steps.
 With ``--data`` it counts instead the demonstrations that ever hold still as the ``stall`` switch
 means it (tip within 1 mm and opening within 5 mrad over 25, 50 or 100 steps): the rule must not
-fire where the expert would be.
+fire where the expert would be; ``--frame object`` measures the tip relative to the object, in which
+a held object keeps it still.
 
     cd experiments && OMP_NUM_THREADS=1 MUJOCO_GL=egl python switch_failures.py --object cube \
         --checkpoint RUN/train/knn_objc/cube/seed_1000/checkpoints/last/pretrained_model --episodes 100 \
@@ -46,18 +47,21 @@ def classify(states: np.ndarray) -> tuple[str, bool]:
     return ("dropped" if rise.max() >= LIFT_M else "missed"), stalled
 
 
-def still_demonstrations(data: Path, windows=(25, 50, 100)) -> dict:
-    """Per window length, how many demonstrations hold still over one (the ``stall`` switch's test)."""
+def still_demonstrations(data: Path, frame: str = "robot", windows=(25, 50, 100)) -> dict:
+    """Per window length, how many demonstrations hold still over one (the ``stall`` switch's test),
+    their tip in the robot frame or, with ``frame="object"``, relative to the object."""
     from common.demos import load_demos
     from numpy.lib.stride_tricks import sliding_window_view
 
-    from lerobot_chopsticks.layout import OPENING, POS
+    from lerobot_chopsticks.layout import OBJECT, OPENING, POS
     from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble import BCKnnEnsembleConfig
 
     config, demos = BCKnnEnsembleConfig(device="cpu"), load_demos(data)
     counts = dict.fromkeys(windows, 0)
     for episode in np.unique(demos.episode):
-        states = demos.states[demos.episode == episode]
+        states = demos.states[demos.episode == episode].copy()
+        if frame == "object":
+            states[:, POS] -= states[:, OBJECT]
         for steps in windows:
             tip = sliding_window_view(states[:, POS], steps, axis=0)  # (n, 3, steps)
             opening = sliding_window_view(states[:, OPENING], steps)
@@ -65,7 +69,12 @@ def still_demonstrations(data: Path, windows=(25, 50, 100)) -> dict:
                 opening.max(-1) - opening.min(-1) < config.stall_rad
             )
             counts[steps] += bool(still.any())
-    return {"data": str(data), "episodes": len(np.unique(demos.episode)), "still_over_steps": counts}
+    return {
+        "data": str(data),
+        "frame": frame,
+        "episodes": len(np.unique(demos.episode)),
+        "still_over_steps": counts,
+    }
 
 
 def failures(obj: str, checkpoint: Path, episodes: int, episode_length: int) -> dict:
@@ -101,12 +110,15 @@ def main() -> None:
     parser.add_argument("--object")
     parser.add_argument("--checkpoint", type=Path)
     parser.add_argument("--data", type=Path, help="count the still demonstrations of this dataset instead")
+    parser.add_argument(
+        "--frame", choices=["robot", "object"], default="robot", help="with --data: the tip's frame"
+    )
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--episode-length", type=int, default=1500)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     if args.data is not None:
-        record = summary = still_demonstrations(args.data)
+        record = summary = still_demonstrations(args.data, args.frame)
     elif args.object and args.checkpoint:
         record = failures(args.object, args.checkpoint, args.episodes, args.episode_length)
         summary = {k: record[k] for k in ("kinds", "stalled")}

@@ -33,6 +33,8 @@ trials (added to a finished run, only their stages and the report run):
   labelled by the expert, to its aggregate (:func:`.aggregate.aggregate`); BC+ObjC trains on it
   from scratch with the same seed.
 - each of the two also as the BC of an ensemble with k-NN+ObjC (``configs/ensemble.json``).
+- ``stall``: the Ensemble row's agents with the switch chosen on validation (``switch=stall``: the
+  k-NN until the robot stalls, then the BC; docs/BEYOND_THE_PAPER.md), assembled, nothing trained.
 """
 
 from __future__ import annotations
