@@ -162,10 +162,9 @@ def summarise(
             v: [validate(run, v, obj, s, episodes, grid) for s in ([seeds[0]] if v == "knn" else seeds)]
             for v in variants
         }
-        for v, records in per_variant.items():
-            matrices[v][obj] = seed_stats.outcomes(records)
         rows = {}
         for variant, records in per_variant.items():
+            matrices[variant][obj] = seed_stats.outcomes(records)
             k = sum(sum(r["successes"]) for r in records)
             n = sum(len(r["successes"]) for r in records)
             row = {

@@ -50,23 +50,24 @@ def classify(states: np.ndarray) -> tuple[str, bool]:
 def still_demonstrations(data: Path, frame: str = "robot", windows=(25, 50, 100)) -> dict:
     """Per window length, how many demonstrations hold still over one (the ``stall`` switch's test),
     their tip in the robot frame or, with ``frame="object"``, relative to the object."""
+    import torch
     from common.demos import load_demos
     from numpy.lib.stride_tricks import sliding_window_view
 
-    from lerobot_chopsticks.layout import OBJECT, OPENING, POS
+    from lerobot_chopsticks.frames import state_to_object_frame
     from lerobot_chopsticks.policies.bc_knn_ensemble.configuration_bc_knn_ensemble import BCKnnEnsembleConfig
+    from lerobot_chopsticks.policies.bc_knn_ensemble.modeling_bc_knn_ensemble import held_still, stall_pose
 
     config, demos = BCKnnEnsembleConfig(device="cpu"), load_demos(data)
+    states = demos.states
+    if frame == "object":
+        states = state_to_object_frame(torch.from_numpy(states)).numpy()
     counts = dict.fromkeys(windows, 0)
     for episode in np.unique(demos.episode):
-        states = demos.states[demos.episode == episode].copy()
-        if frame == "object":
-            states[:, POS] -= states[:, OBJECT]
+        poses = stall_pose(states[demos.episode == episode])
         for steps in windows:
-            tip = sliding_window_view(states[:, POS], steps, axis=0)  # (n, 3, steps)
-            opening = sliding_window_view(states[:, OPENING], steps)
-            still = (np.linalg.norm(tip.max(-1) - tip.min(-1), axis=-1) < config.stall_m) & (
-                opening.max(-1) - opening.min(-1) < config.stall_rad
+            still = held_still(
+                sliding_window_view(poses, steps, axis=0), config.stall_m, config.stall_rad, axis=-1
             )
             counts[steps] += bool(still.any())
     return {

@@ -46,6 +46,18 @@ logger = logging.getLogger(__name__)
 CALIBRATION_QUERIES = 5000  # held-out frames whose neighbour distances calibrate alpha
 
 
+def held_still(poses: np.ndarray, metres: float, radians: float, axis: int = 0) -> np.ndarray:
+    """Whether poses (..., 4: tip xyz, opening) stay, along ``axis``, with the tip within ``metres``
+    and the opening within ``radians``: the ``stall`` switch's test (also run on demonstrations)."""
+    span = poses.max(axis) - poses.min(axis)
+    return (np.linalg.norm(span[..., :3], axis=-1) < metres) & (span[..., 3] < radians)
+
+
+def stall_pose(states: np.ndarray) -> np.ndarray:
+    """The part of states (..., 11) the stall test watches: tip xyz and opening (..., 4)."""
+    return np.concatenate([states[..., POS], states[..., OPENING, None]], -1)
+
+
 class StallLatch:
     """Per environment, whether its pose has stalled since ``reset``: the tip within ``metres`` and
     the opening within ``radians`` over ``steps`` consecutive robot-frame states (once stalled,
@@ -62,14 +74,12 @@ class StallLatch:
 
     def push(self, states: Tensor) -> np.ndarray:
         """Record states (B, 11); the (B,) stalled flags, this step included."""
-        pose = torch.cat([states[:, POS], states[:, OPENING, None]], -1).detach().cpu().numpy()
+        pose = stall_pose(states.detach().cpu().numpy())
         self.window.append(pose)
         if self.stalled is None:
             self.stalled = np.zeros(len(pose), dtype=bool)
         if len(self.window) == self.window.maxlen:
-            poses = np.stack(self.window)  # (steps, B, 4)
-            span = poses.max(0) - poses.min(0)
-            self.stalled |= (np.linalg.norm(span[:, :3], axis=-1) < self.metres) & (span[:, 3] < self.radians)
+            self.stalled |= held_still(np.stack(self.window), self.metres, self.radians)  # (steps, B, 4)
         return self.stalled.copy()
 
 
